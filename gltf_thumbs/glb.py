@@ -7,13 +7,17 @@ Layout (docs/descriptor.md has the whole contract):
 - every LOD is a scene named ``lod<budget>``, scenes in increasing budget;
   the default scene is the finest LOD;
 - a scene has one root node ``lod<budget>``; its children are one node per
-  part, ``lod<budget>/part<NN>`` (part 00 is the main body), each with a mesh
-  ``lod<budget>/part<NN>`` of one triangle primitive;
+  part, ``lod<budget>/part<NN>`` (part 00 is the main body), each with an
+  unnamed mesh of one triangle-strip primitive (mode 5);
 - one material per part (``part<NN>``), the same in every LOD, coloured
   from a palette so parts are told apart in any viewer;
-- parts share their POSITION/NORMAL accessors across LODs; each LOD has its
-  own index accessor, a triangle strip (mode 5) (unsigned byte when the part has < 256 vertices, else
-  unsigned short, else unsigned int);
+- one POSITION and one NORMAL accessor for the whole file (one interleaved
+  bufferView); every primitive has its own index accessor into it (unsigned
+  byte when the file has < 256 vertices, else unsigned short, else unsigned
+  int), all in one index bufferView. Measured on Princeton 1 (14 parts):
+  the LOD 7 --split file 7240 -> 5728 bytes, LOD 20 14404 -> 11956, the
+  whole glb 35492 -> 34404 (per-part accessors were ~190 bytes of JSON
+  each; the cost is uint16 indices where a part alone fitted in uint8);
 - the parts descriptor is in the root ``extras.gltf_thumbs``, each LOD's
   thumbnail descriptor in its scene's ``extras.gltf_thumbs``.
 
@@ -108,88 +112,75 @@ def glb_bytes(
 
     # a file of some LODs only (--split) keeps only the vertices they use
     by_part = {p: _used_only(by_part[p], [t.budget for t in thumbs]) for p in shown}
-    # one interleaved vertex bufferView (position, normal) for every part
-    vertex_acc: dict[int, tuple[int, int]] = {}
-    interleaved, offset = [], 0
+    # one interleaved vertex bufferView and ONE POSITION/NORMAL accessor pair
+    # for the whole file: every part of every LOD indexes into it (a part's
+    # strip indices are offset by where its vertices start). Per-part
+    # accessors cost ~190 bytes of JSON each (min/max, offsets): 12 of the 21
+    # accessors of a 7-part LOD file.
+    base: dict[int, int] = {}
+    n_vertices = 0
+    for p in shown:
+        base[p] = n_vertices
+        n_vertices += len(by_part[p].positions)
     stride = 12 if quantize else 24
     dequant: dict = {}  # the LOD root nodes' translation and scale
-    if quantize and shown:
-        every = np.concatenate([by_part[p].positions for p in shown]).astype(np.float64)
-        lo, hi = every.min(axis=0), every.max(axis=0)
-        center = np.array([_f32(v) for v in (lo + hi) / 2])
-        scale = _f32(max(float((hi - lo).max()), 1e-30) / 65534)
-        dequant = {"translation": [float(v) for v in center], "scale": [scale] * 3}
-    for p in shown:
-        g = by_part[p]
+    if shown:
+        positions = np.concatenate([by_part[p].positions for p in shown]).astype(np.float64)
+        normals = np.concatenate([by_part[p].normals for p in shown])
         if quantize:
-            rows, pos_min, pos_max = _quantized(g.positions, g.normals, center, scale)
-            interleaved.append(rows)
+            lo, hi = positions.min(axis=0), positions.max(axis=0)
+            center = np.array([_f32(v) for v in (lo + hi) / 2])
+            scale = _f32(max(float((hi - lo).max()), 1e-30) / 65534)
+            dequant = {"translation": [float(v) for v in center], "scale": [scale] * 3}
+            rows, pos_min, pos_max = _quantized(positions, normals, center, scale)
             pos_type, nrm_type, nrm_norm = SHORT, BYTE, {"normalized": True}
+            gltf["extensionsUsed"] = gltf["extensionsRequired"] = ["KHR_mesh_quantization"]
         else:
-            interleaved.append(np.concatenate([g.positions, g.normals], axis=1).astype(np.float32).view(np.uint8))
-            pos_min = [_f32(v) for v in g.positions.min(axis=0)]
-            pos_max = [_f32(v) for v in g.positions.max(axis=0)]
+            rows = np.concatenate([positions, normals], axis=1).astype(np.float32).view(np.uint8)
+            pos_min = [_f32(v) for v in positions.min(axis=0)]
+            pos_max = [_f32(v) for v in positions.max(axis=0)]
             pos_type, nrm_type, nrm_norm = FLOAT, FLOAT, {}
-        accessors.append(
-            {
-                "bufferView": 0,  # fixed below
-                "byteOffset": offset,
-                "componentType": pos_type,
-                "count": len(g.positions),
-                "type": "VEC3",
-                "min": pos_min,
-                "max": pos_max,
-            }
-        )
-        accessors.append(
-            {"bufferView": 0, "byteOffset": offset + (8 if quantize else 12), "componentType": nrm_type, **nrm_norm,
-             "count": len(g.normals), "type": "VEC3"}  # fmt: skip
-        )
-        vertex_acc[p] = (len(accessors) - 2, len(accessors) - 1)
-        offset += stride * len(g.positions)
-    vertex_view = blob.add(np.concatenate(interleaved), ARRAY_BUFFER)
-    blob.views[vertex_view]["byteStride"] = stride
-    if quantize:
-        gltf["extensionsUsed"] = gltf["extensionsRequired"] = ["KHR_mesh_quantization"]
-    for a in accessors:
-        a["bufferView"] = vertex_view
+        vertex_view = blob.add(np.ascontiguousarray(rows), ARRAY_BUFFER)
+        blob.views[vertex_view]["byteStride"] = stride
+        accessors.append({"bufferView": vertex_view, "componentType": pos_type, "count": n_vertices,
+                          "type": "VEC3", "min": pos_min, "max": pos_max})  # fmt: skip
+        accessors.append({"bufferView": vertex_view, "byteOffset": 8 if quantize else 12,
+                          "componentType": nrm_type, **nrm_norm, "count": n_vertices, "type": "VEC3"})  # fmt: skip
+    attributes = {"POSITION": 0, "NORMAL": 1}
 
-    # one index bufferView per component type; identical LOD meshes are shared
-    index_parts: dict[int, list[bytes]] = {UBYTE: [], USHORT: [], UINT: []}
-    index_size: dict[int, int] = {UBYTE: 0, USHORT: 0, UINT: 0}
-    pending: list[tuple[dict, int]] = []
+    # one index bufferView; identical LOD meshes are shared
+    ctype, dtype = _index_type(n_vertices)
+    index_chunks: list[bytes] = []
+    index_size = 0
+    pending: list[dict] = []
     mesh_of: dict[tuple[int, bytes], int] = {}
     for t in thumbs:
         root = len(gltf["nodes"])
         gltf["nodes"].append({"name": t.name, "children": [], **dequant})
         for p in t.parts_kept:
-            g = by_part[p]
-            ctype, dtype = _index_type(len(g.positions))
-            raw = g.indices[t.budget].astype(dtype).tobytes()
+            raw = (by_part[p].indices[t.budget].astype(np.int64) + base[p]).astype(dtype).tobytes()
             key = (p, raw)
             if key not in mesh_of:
-                acc = {"bufferView": -1, "byteOffset": index_size[ctype], "componentType": ctype,
-                       "count": len(raw) // np.dtype(dtype).itemsize, "type": "SCALAR"}
+                acc = {"bufferView": -1, "byteOffset": index_size, "componentType": ctype,
+                       "count": len(raw) // np.dtype(dtype).itemsize, "type": "SCALAR"}  # fmt: skip
                 accessors.append(acc)
-                pending.append((acc, ctype))
-                index_parts[ctype].append(raw)
-                index_size[ctype] += len(raw) + (-len(raw) % 4)
-                index_parts[ctype].append(b"\x00" * (-len(raw) % 4))
-                prim = {"attributes": {"POSITION": vertex_acc[p][0], "NORMAL": vertex_acc[p][1]},
-                        "indices": len(accessors) - 1, "material": material_of[p], "mode": 5}
-                gltf["meshes"].append({"name": f"part{p:02d}", "primitives": [prim]})
+                pending.append(acc)
+                pad = -len(raw) % np.dtype(dtype).itemsize  # accessor offsets: multiples of the size
+                index_chunks += [raw, b"\x00" * pad]
+                index_size += len(raw) + pad
+                prim = {"attributes": attributes, "indices": len(accessors) - 1,
+                        "material": material_of[p], "mode": 5}  # fmt: skip
+                gltf["meshes"].append({"primitives": [prim]})
                 mesh_of[key] = len(gltf["meshes"]) - 1
             gltf["nodes"][root]["children"].append(len(gltf["nodes"]))
             gltf["nodes"].append({"name": f"{t.name}/part{p:02d}", "mesh": mesh_of[key]})
         gltf["scenes"].append(
             {"name": t.name, "nodes": [root], "extras": {EXTRAS_KEY: encode_thumbnail(t, blob)}}
         )
-    view_of = {}
-    for ctype, chunks in index_parts.items():
-        if chunks:
-            view_of[ctype] = blob.add(np.frombuffer(b"".join(chunks), np.uint8), ELEMENT_ARRAY_BUFFER)
-    for acc, ctype in pending:
-        acc["bufferView"] = view_of[ctype]
+    if index_chunks:
+        view = blob.add(np.frombuffer(b"".join(index_chunks), np.uint8), ELEMENT_ARRAY_BUFFER)
+        for acc in pending:
+            acc["bufferView"] = view
     gltf["scene"] = len(gltf["scenes"]) - 1  # the finest LOD
     data = blob.padded()
     gltf["buffers"].append({"byteLength": len(data)})

@@ -1,8 +1,10 @@
 """``inspect``: what a gltf-thumbs glb holds, read from the file alone.
 
 Public: ``summary(path) -> dict`` (the ``--json`` output of ``gltf-thumbs
-inspect``). Geometry bytes of a LOD count the vertex and index data its
-scene draws; vertex data shared with other LODs counts in each of them.
+inspect``). Vertices of a LOD are the ones its strips use (every LOD of
+our files indexes one shared vertex accessor); geometry bytes count those
+vertices' attribute bytes and the index data the scene draws, so vertices
+shared with other LODs count in each of them.
 Triangles are the drawn ones (the degenerate joins of a strip do not count).
 """
 
@@ -25,26 +27,24 @@ def summary(path: str | os.PathLike) -> dict:
     for i, scene in enumerate(gltf.get("scenes", [])):
         budget = ((scene.get("extras") or {}).get("gltf_thumbs") or {}).get("budget")
         t = by_budget.get(budget)
-        vertices = triangles = nbytes = 0
-        seen_vertex: set[int] = set()
+        triangles = nbytes = 0
+        used: dict[tuple, set] = {}  # vertex attributes -> the indices drawn from them
         for node_index in _scene_nodes(gltf, scene):
             node = gltf["nodes"][node_index]
             if "mesh" not in node:
                 continue
             for prim in gltf["meshes"][node["mesh"]]["primitives"]:
-                pos = gltf["accessors"][prim["attributes"]["POSITION"]]
                 idx = gltf["accessors"][prim["indices"]]
-                if prim["attributes"]["POSITION"] not in seen_vertex:
-                    seen_vertex.add(prim["attributes"]["POSITION"])
-                    vertices += pos["count"]
-                    nbytes += sum(
-                        _accessor_bytes(gltf["accessors"][a]) for a in prim["attributes"].values()
-                    )
+                indices = contents.accessor(prim["indices"])
+                used.setdefault(tuple(sorted(prim["attributes"].items())), set()).update(np.unique(indices).tolist())
                 nbytes += _accessor_bytes(idx)
                 if prim.get("mode", 4) == 5:
-                    triangles += len(strip_to_triangles(contents.accessor(prim["indices"])))
+                    triangles += len(strip_to_triangles(indices))
                 else:
                     triangles += idx["count"] // 3
+        vertices = sum(len(v) for v in used.values())
+        for attrs, v in used.items():
+            nbytes += len(v) * sum(_accessor_bytes(gltf["accessors"][a]) // gltf["accessors"][a]["count"] for _, a in attrs)
         lods.append(
             {
                 "name": scene.get("name", f"scene{i}"),

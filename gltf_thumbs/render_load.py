@@ -272,6 +272,13 @@ def _part(gltf: dict, reader: _Accessors, name: str, prim: dict, world: np.ndarr
     faces = _triangles(idx, prim.get("mode", 4))
     if len(faces) and faces.max() >= len(pos):
         raise InputError(reader.path, f"{name}: index out of range")
+    if len(faces) and len(pos) > 2 * len(faces) + 3:
+        # the primitive draws a few of many shared vertices (our files: one
+        # vertex accessor for every part of every LOD): keep only those
+        used, faces = np.unique(faces, return_inverse=True)
+        faces = faces.reshape(-1, 3).astype(np.uint32)
+        pos = pos[used]
+        normals = normals[used] if normals is not None else None
     if np.linalg.det(world[:3, :3]) < 0:
         faces = faces[:, ::-1].copy()
     color = np.ones(4, np.float32)

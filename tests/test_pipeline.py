@@ -141,8 +141,9 @@ def test_options_reach_the_file(figure_obj, tmp_path):
     result = runner.invoke(app, ["convert", str(figure_obj), "-o", str(out), "--nseg", "6", "--weights", "1,0,0"])
     assert result.exit_code == 0, result.output
     c = read_glb(out)
-    counts = [c.gltf["accessors"][m["primitives"][0]["attributes"]["POSITION"]]["count"] for m in c.gltf["meshes"]]
-    assert all(n % 6 == 0 for n in counts)
+    # every part's tube draws whole rings of 6 vertices
+    counts = [len(np.unique(c.accessor(m["primitives"][0]["indices"]))) for m in c.gltf["meshes"]]
+    assert counts and all(n % 6 == 0 for n in counts)
     bad = runner.invoke(app, ["convert", str(figure_obj), "-o", str(out), "--weights", "1,x"])
     assert bad.exit_code == 2 and "--weights" in bad.output
 
