@@ -40,7 +40,7 @@ from gltf_thumbs.pipeline import convert  # noqa: E402
 OUT = Path(__file__).resolve().parent / "_out" / "quality"
 LODS = (7, 20, 50)
 ALTS = [
-    "ours+q",
+    "ours-f32",
     "paper",
     "qem@tris",
     "qem@bytes",
@@ -91,8 +91,9 @@ def run_model(path: Path, seg_path: Path, coacd: bool, keep_masks: bool):
     targets = {}
     for budget in LODS:
         r = ours["default"]
+        # the size of the --split file convert writes (quantized by default)
         targets[budget] = (len(strip_to_triangles_all(r.geometry, budget)),
-                           len(glb_bytes(None, r.geometry, {}, [budget])))  # fmt: skip
+                           len(glb_bytes(None, r.geometry, {}, [budget], quantize=True)))  # fmt: skip
     # gltfpack runs are node processes: search the three LODs' sizes at once
     with ThreadPoolExecutor(3) as pool:
         gp_tris = {b: pool.submit(gp.run, targets[b][0]) for b in LODS}
@@ -102,16 +103,19 @@ def run_model(path: Path, seg_path: Path, coacd: bool, keep_masks: bool):
             for preset, method in (("default", "ours"), ("paper", "paper")):
                 r = ours[preset]
                 vt, ft = thumbnail_mesh(r.geometry, budget)
-                nbytes = len(glb_bytes(None, r.geometry, {}, [budget]))  # the --split file
+                # the --split file as convert writes it: quantized (KHR_mesh_quantization,
+                # positions move by < 3e-6 of the diagonal, so the metrics of the float
+                # geometry are those of the file); r.size is the whole glb convert wrote
+                quantize = with_preset(Options(), preset).geometry.quantize
+                nbytes = len(glb_bytes(None, r.geometry, {}, [budget], quantize=quantize))
                 add(method, budget, vt, ft, nbytes, {"glb_all": r.size})
                 if method == "ours":
-                    # the same geometry quantized (GeometryOptions.quantize): positions move by
-                    # < 3e-6 of the diagonal, so the metrics are those of the float file
-                    q = dict(rows[-1], method="ours+q", bytes=len(glb_bytes(None, r.geometry, {}, [budget], quantize=True)),
-                             glb_all=len(glb_bytes(r.descriptor, r.geometry, {}, quantize=True)))  # fmt: skip
+                    # the same file with --no-quantize (float32 positions and normals)
+                    q = dict(rows[-1], method="ours-f32", bytes=len(glb_bytes(None, r.geometry, {}, [budget])),
+                             glb_all=len(glb_bytes(r.descriptor, r.geometry, {})))  # fmt: skip
                     rows.append(q)
                     if keep_masks:
-                        masks[("ours+q", budget)] = masks[("ours", budget)]
+                        masks[("ours-f32", budget)] = masks[("ours", budget)]
             target_tris, target_bytes = targets[budget]
             add("qem@tris", budget, *qa.qem(v, f, target_tris))
             add(
@@ -152,7 +156,7 @@ def table(rows: list[dict]) -> str:
                 continue
             mean = {k: float(np.nanmean([r[k] for r in rs])) for k in
                     ("iou", "chamfer", "worst_part", "parts_kept", "bytes", "triangles")}  # fmt: skip
-            if method in ("ours", "ours+q"):
+            if method in ("ours", "ours-f32"):
                 beat = "| - | - | - |"
             else:
                 b_iou = [ours[r["model"]]["iou"] > r["iou"] for r in rs]
@@ -172,8 +176,8 @@ def table(rows: list[dict]) -> str:
             / 1024
         )
 
-    out.append(f"\nWhole glb (3 LODs + both descriptors), median: ours {whole('ours'):.1f} KB, "
-               f"quantized {whole('ours+q'):.1f} KB, paper preset {whole('paper'):.1f} KB.")  # fmt: skip
+    out.append(f"\nWhole glb (3 LODs + both descriptors, as convert writes it), median: ours {whole('ours'):.1f} KB, "
+               f"--no-quantize {whole('ours-f32'):.1f} KB, paper preset {whole('paper'):.1f} KB.")  # fmt: skip
     return "\n".join(out)
 
 
