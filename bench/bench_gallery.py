@@ -95,11 +95,19 @@ def creature(seed: int):
     return trimesh.util.concatenate(parts)
 
 
-def build_library(distinct: int, sizes: list[int]) -> dict[int, Path]:
+def build_library(distinct: int, sizes: list[int], reuse: bool = False) -> dict[int, Path]:
     from gltf_thumbs.gallery import GalleryOptions, build_gallery
     from gltf_thumbs.pipeline import convert
 
     src = OUT / "src"
+    if reuse and all((OUT / f"n{n}" / "m000.glb").is_file() for n in sizes):
+        pages = {}
+        for n in sizes:  # the same models; the page and its scripts written again from this code
+            shutil.rmtree(OUT / f"n{n}" / "index_files", ignore_errors=True)
+            build_gallery(OUT / f"n{n}", OUT / f"n{n}" / "index.html", GalleryOptions(cell=150))
+            pages[n] = OUT / f"n{n}" / "index.html"
+        print(f"library: reused {OUT} (--reuse), galleries written again")
+        return pages
     shutil.rmtree(OUT, ignore_errors=True)
     src.mkdir(parents=True)
     t = time.perf_counter()
@@ -213,7 +221,7 @@ def viewport_for(page_path: Path, n: int) -> tuple[int, int]:
     return VIEWPORTS[n]
 
 
-def measure(page_path: Path, n: int, query: str) -> dict:
+def measure(page_path: Path, n: int, query: str, quick: bool = False) -> dict:
     vp = viewport_for(page_path, n)
     webgl = "nowebgl" not in query
     with chromium.launch(viewport=vp) as (ctx, profile):
@@ -239,6 +247,10 @@ def measure(page_path: Path, n: int, query: str) -> dict:
         page.wait_for_function(f"Math.abs(((GTGallery.cell({probe}).shownAz - {az0}) % 360 + 540) % 360 - 180) > 10",
                                timeout=120000, polling=10)  # fmt: skip
         probe_cell = page.evaluate(f"GTGallery.cell({probe})")
+        # the first paint that showed the turned view (a later 3D paint may have followed it)
+        turned_paints = [p for p in probe_cell["log"] if abs((p[1] - az0) % 360 - 180) < 170]
+        if turned_paints:
+            probe_cell["shownMs"], _, probe_cell["shown"] = turned_paints[0]
         page.wait_for_function("document.documentElement.dataset.gtReady === '1'", timeout=120000)
         cpu = cpu_s(profile) - cpu0
         page.wait_for_function("GTGallery.state.postersMs !== null", timeout=60000)
@@ -249,7 +261,7 @@ def measure(page_path: Path, n: int, query: str) -> dict:
         drag = []
         turned = 0
         views = page.query_selector_all(".gt-view")
-        for i in np.linspace(0, n - 1, min(10, n)).astype(int):
+        for i in np.linspace(0, n - 1, min(10, n)).astype(int) if not quick else []:
             before = shot(views[i])
             box = views[i].bounding_box()
             x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
@@ -268,11 +280,14 @@ def measure(page_path: Path, n: int, query: str) -> dict:
             turned += float(np.mean(np.any(np.abs(after - before) > 24, axis=2))) > 0.02
         # warm: the same page in a new tab of the same, running browser (its GPU
         # process and SwiftShader already started), the first tab closed
-        page.close()
-        page = ctx.new_page()
-        page.goto(page_path.as_uri() + query)
-        page.wait_for_function("document.documentElement.dataset.gtReady === '1'", timeout=120000)
-        warm = page.evaluate("GTGallery.state.readyMs")
+        if not quick:
+            page.close()
+            page = ctx.new_page()
+            page.goto(page_path.as_uri() + query)
+            page.wait_for_function(
+                "document.documentElement.dataset.gtReady === '1'", timeout=120000
+            )
+        warm = page.evaluate("GTGallery.state.readyMs") if not quick else float("nan")
         cdp = ctx.new_cdp_session(page)
         cdp.send("Performance.enable")
         metrics = {m["name"]: m["value"] for m in cdp.send("Performance.getMetrics")["metrics"]}
@@ -297,32 +312,55 @@ def measure(page_path: Path, n: int, query: str) -> dict:
     return out
 
 
+VARIANTS = {  # name -> (query, label)
+    "three": ("?renderer=three", "three.js worker"),  # the default before glview.js
+    "blit": ("?mode=blit", "main thread (blit)"),
+    "scissor": ("?mode=scissor", "main (scissor)"),
+    "posterimg": ("?posterimg", "poster img"),
+    "nowebgl": ("?nowebgl", "2D only"),
+}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="10,50,100")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--distinct", type=int, default=20)
-    ap.add_argument("--scissor", action="store_true", help="also the ?mode=scissor page (slow)")
+    ap.add_argument(
+        "--variants",
+        default="three,nowebgl",
+        help="pages besides the default one, for the largest size: names of VARIANTS or "
+        "?queries; 2D only (nowebgl) is always run last, as the baseline",
+    )
+    ap.add_argument(
+        "--reuse",
+        action="store_true",
+        help="keep the converted library of the last run (pages are written again)",
+    )
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="only the load, turnable, first drag and 3D times (no drag loop, no reload)",
+    )
     args = ap.parse_args()
     why = chromium.missing()
     if why:
         print(f"bench_gallery: {why}", file=sys.stderr)
         return 3
     sizes = [int(s) for s in args.sizes.split(",")]
-    pages = build_library(args.distinct, sizes)
+    pages = build_library(args.distinct, sizes, args.reuse)
     rows = []
     big = max(sizes)
-    runs = [(n, "", f"{n} worker") for n in sizes]
-    runs += [(big, "?mode=blit", f"{big} main (blit)")]
-    runs += [(big, "?posterimg", f"{big} poster img")]
-    if args.scissor:
-        runs += [(big, "?mode=scissor", f"{big} main (scissor)")]
-    runs += [(big, "?nowebgl", f"{big} 2D only")]
+    runs = [(n, "", f"{n} default") for n in sizes]
+    names = [v for v in args.variants.split(",") if v and v != "nowebgl"] + ["nowebgl"]
+    for v in names:
+        query, label = VARIANTS.get(v, (v, v))
+        runs.append((big, query, f"{big} {label}"))
     print(f"load average before: {os.getloadavg()[0]:.1f} (2 cores, shared machine)")
     results: dict[str, list[dict]] = {label: [] for _, _, label in runs}
     for _ in range(args.repeats):  # interleaved, so load changes hit every variant alike
         for n, query, label in runs:
-            results[label].append(measure(pages[n], n, query))
+            results[label].append(measure(pages[n], n, query, args.quick))
     keys = (
         "posters",
         "turnable",
@@ -350,25 +388,25 @@ def main() -> int:
             print(f"  errors on {label}: {errs[:3]}")
     base = rows[-1]
     print(f"load average after: {os.getloadavg()[0]:.1f}\n")
-    print(f"{'page':<20}{'posters':>8}{'turnable':>9}{'issued':>7}{'answered':>9}{'runs (answered)':>20}"
+    print(f"{'page':<24}{'posters':>8}{'turnable':>9}{'issued':>7}{'answered':>9}{'runs (answered)':>20}"
           f"{'as':>7}{'3D ms':>7}{'warm 3D':>8}{'cpu s':>6}{'drawn':>6}{'visible':>8}{'turned':>7}"
           f"{'drag ms':>8}{'heap MB':>8}{'pss MB':>7}{'pss x':>6}{'errors':>7}")  # fmt: skip
     for r in rows:
-        print(f"{r['label']:<20}{r['posters']:>8.0f}{r['turnable']:>9.0f}{r['issued']:>7.0f}{r['answered']:>9.0f}"
+        print(f"{r['label']:<24}{r['posters']:>8.0f}{r['turnable']:>9.0f}{r['issued']:>7.0f}{r['answered']:>9.0f}"
               f"{str(r['all_ready']):>20}{r['probe']:>7}"
               f"{r['ready'] if r['webgl'] else float('nan'):>7.0f}{r['warm'] if r['webgl'] else float('nan'):>8.0f}"
               f"{r['cpu']:>6.2f}{r['drawn'] if r['webgl'] else '-':>6}{r['visible']:>8.0f}"
               f"{r['turned']:>5.0f}/{min(10, r['n'])}{r['drag']:>8.1f}{r['heap']:>8.1f}"
               f"{r['pss']:>7.0f}{r['pss'] / base['pss']:>6.2f}{r['errors']:>7}")  # fmt: skip
     top = rows[len(sizes) - 1]
-    sc = rows[len(sizes)]  # main (blit)
-    print(f"\n{big} thumbnails (worker): posters in {top['posters']:.0f} ms, all turnable in {top['turnable']:.0f} ms, "
+    sc = rows[len(sizes)]  # the first variant
+    print(f"\n{big} thumbnails (default page): posters in {top['posters']:.0f} ms, all turnable in {top['turnable']:.0f} ms, "
           f"a drag issued at {top['issued']:.0f} ms answered at {top['answered']:.0f} ms (target < 2000 ms), "
           f"all in 3D in {top['ready']:.0f} ms (medians of {args.repeats}), "
           f"{top['warm']:.0f} ms reloaded in a running browser, browser CPU {top['cpu']:.2f} s, {top['drawn']:.0f} drawn in 3D, "
           f"{top['visible']:.0f} on screen, {top['turned']:.0f}/10 turned by mouse drags; "
           f"memory {top['pss']:.0f} MB PSS vs {base['pss']:.0f} MB posters only; "
-          f"main-thread blit / worker: answered ratio {sc['answered'] / top['answered']:.2f}, "
+          f"{sc['label']} / default: answered ratio {sc['answered'] / top['answered']:.2f}, "
           f"3D ratio {sc['ready'] / top['ready']:.2f}, PSS ratio {sc['pss'] / top['pss']:.2f}")  # fmt: skip
     return 0
 

@@ -129,6 +129,7 @@ ASSETS = (
     "gallery.css",
     "gallery.js",
     "view.js",
+    "glview.js",
     "worker.js",
     "vendor/three.bundle.js",
     "vendor/LICENSE.three.txt",
@@ -340,11 +341,15 @@ def _manifest_json(manifest: dict) -> str:
     return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
 
 
-def _worker_source() -> bytes:
-    """web/worker-src.js: three.js + view.js + worker.js as one string, for a blob-URL Worker."""
-    text = "\n".join(
-        (WEB / a).read_text("utf-8") for a in ("vendor/three.bundle.js", "view.js", "worker.js")
-    )
+WORKERS = {  # file in OUT_files/web -> the scripts it holds as one string, for a blob-URL Worker
+    "worker-src.js": ("view.js", "glview.js", "worker.js"),  # plain WebGL 2, the default
+    "worker-three-src.js": ("vendor/three.bundle.js", "view.js", "worker.js"),  # ?renderer=three
+}
+
+
+def _worker_source(scripts: tuple[str, ...]) -> bytes:
+    """A classic script setting ``window.GTWorkerSource`` to ``scripts`` joined (see the header)."""
+    text = "\n".join((WEB / a).read_text("utf-8") for a in scripts)
     return ("window.GTWorkerSource = " + json.dumps(text) + ";\n").encode("utf-8")
 
 
@@ -443,7 +448,8 @@ def build_gallery(folder: str | os.PathLike, out_html: str | os.PathLike,
         dst = files / "web" / Path(a).name
         dst.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(WEB / a, dst)
-    write_atomic(files / "web" / "worker-src.js", _worker_source())
+    for name, scripts in WORKERS.items():
+        write_atomic(files / "web" / name, _worker_source(scripts))
     budgets = sorted({l["budget"] for m in models for l in m["lods"] if l["budget"] is not None})  # noqa: E741
     title = options.title or folder.resolve().name or "gallery"
     manifest = {"title": title, "version": __version__, "all_lods": [f"lod{b}" for b in budgets],

@@ -449,3 +449,129 @@ def test_main_thread_drawing_still_works(library, browser):
     assert float(np.mean(np.any(np.abs(_shot(page, 0) - a) > 24, axis=2))) > 0.02
     assert errors == []
     page.close()
+
+
+# ---- the worker's plain-WebGL drawing (web/glview.js) against three.js (web/view.js) ----
+
+GL_IOU_MIN, GL_MEAN_MAX, GL_P95_MAX = 0.97, 2.5, 8.0  # see test_plain_webgl_matches_three
+
+COMPARE_HTML = """<!doctype html><html><body style="margin:0;background:#fff">
+<canvas id="a" width="{s}" height="{s}"></canvas><canvas id="b" width="{s}" height="{s}"></canvas>
+<script src="{web}/vendor/three.bundle.js"></script><script src="{web}/view.js"></script>
+<script src="{web}/glview.js"></script></body></html>"""
+
+COMPARE_JS = """async ({b64, size, shots}) => {
+  if (!window.R3) {
+    window.R3 = GTView.makeRenderer(document.getElementById('a'), {preserveDrawingBuffer: true});
+    R3.setClearColor(0xffffff, 1); R3.setPixelRatio(1); R3.setSize(size, size, false);
+    window.RG = new GTGL.Renderer(document.getElementById('b'));
+  }
+  const buf = GTView.base64ToBuffer(b64);
+  const v3 = new GTView.ThumbView(await GTView.parseGlb(buf.slice(0)), {});
+  const vg = GTGL.loadModel(buf, {});
+  const out = [];
+  for (const [lod, az, el, azGl] of shots) {
+    v3.setLod(lod); v3.setView(az, el); vg.setLod(lod); vg.setView(azGl, el);
+    R3.clear(); R3.render(v3.scene, v3.camera);
+    RG.draw(vg, size, size);
+    let tris = 0;
+    v3.shown.root.traverse((m) => {
+      if (!m.isMesh) return;
+      const ix = m.geometry.index.array;
+      for (let i = 0; i + 2 < ix.length; i += 3)
+        if (ix[i] !== ix[i + 1] && ix[i + 1] !== ix[i + 2] && ix[i] !== ix[i + 2]) tris++;
+    });
+    out.push({lod, tris3: tris, trisGl: vg.shown.indices.length / 3, lods: vg.lodNames().join(),
+              three: document.getElementById('a').toDataURL(), gl: document.getElementById('b').toDataURL()});
+  }
+  return out;
+}"""
+
+
+@pytest.fixture(scope="module")
+def compare_models(tmp_path_factory) -> list[Path]:
+    """The example figure and the table, quantized (the default) and as float32."""
+    from test_viewers import _table_obj
+
+    from gltf_thumbs import example
+    from gltf_thumbs.options import GeometryOptions, Options
+    from gltf_thumbs.pipeline import convert
+
+    d = tmp_path_factory.mktemp("glview")
+    example.write_obj(str(d / "figure.obj"))
+    _table_obj(d / "table.obj")
+    out = []
+    for name in ("figure", "table"):
+        for q in (True, False):
+            opts = dataclasses.replace(Options(), geometry=GeometryOptions(quantize=q))
+            glb = d / f"{name}{'' if q else '_float'}.glb"
+            convert(d / f"{name}.obj", glb, lods=(7, 20, 50), options=opts)
+            out.append(glb)
+    return out
+
+
+def _data_rgb(url: str) -> np.ndarray:
+    import base64
+
+    from PIL import Image
+
+    png = base64.b64decode(url.split(",", 1)[1])
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(np.int16)
+
+
+def _gl_vs_three(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float]:
+    """Silhouette IoU, and mean / 95th percentile of the RGB difference where either has the model."""
+    ma, mb = _mask(a), _mask(b)
+    iou = float((ma & mb).sum() / max((ma | mb).sum(), 1))
+    diff = np.abs(a - b).max(axis=2)[ma | mb]
+    return iou, float(diff.mean()), float(np.percentile(diff, 95))
+
+
+def test_plain_webgl_matches_three(compare_models, browser, tmp_path):
+    """glview.js (the worker's drawing) against view.js + three.js, same glb and view, 256 px.
+
+    Every LOD of each model at azimuths 30 and 150, elevation 20: the same
+    triangle count (three.js' strips to triangles, degenerates left out),
+    silhouette IoU >= 0.97, and over the pixels either calls the model's, mean
+    absolute RGB difference (largest channel) <= 2.5 / 255 and 95th percentile
+    <= 8 / 255 (measured: IoU >= 0.987, mean <= 0.9, p95 <= 3). A negative control: glview 30 deg further round is out of
+    that tolerance. Failing pairs go to tests/_failures/gallery/.
+    """
+    import base64
+
+    web = (ROOT / "gltf_thumbs" / "web").as_uri()
+    page_path = tmp_path / "compare.html"
+    page_path.write_text(COMPARE_HTML.format(s=256, web=web))
+    worst = [1.0, 0.0, 0.0]
+    page = browser.new_page()
+    errors = chromium.watch_console(page)
+    page.goto(page_path.as_uri())
+    for glb in compare_models:
+        from gltf_thumbs.inspect import summary
+
+        lods = [lod["name"] for lod in summary(glb)["lods"]]
+        shots = [[lod, az, 20.0, az] for lod in lods for az in (30.0, 150.0)]
+        shots.append([lods[0], 30.0, 20.0, 60.0])  # the negative control
+        b64 = base64.b64encode(glb.read_bytes()).decode()
+        res = page.evaluate(COMPARE_JS, {"b64": b64, "size": 256, "shots": shots})
+        assert res[0]["lods"] == ",".join(lods)
+        for shot, r in zip(shots, res):
+            a, b = _data_rgb(r["three"]), _data_rgb(r["gl"])
+            iou, mean, p95 = _gl_vs_three(a, b)
+            control = shot[3] != shot[1]
+            ok = iou >= GL_IOU_MIN and mean <= GL_MEAN_MAX and p95 <= GL_P95_MAX
+            if control:
+                assert not ok, (
+                    f"{glb.name}: the comparison cannot fail (IoU {iou:.3f}, mean {mean:.1f})"
+                )
+                continue
+            assert r["trisGl"] == r["tris3"], (glb.name, shot, r["trisGl"], r["tris3"])
+            worst = [min(worst[0], iou), max(worst[1], mean), max(worst[2], p95)]
+            if not ok:
+                path = _save(f"glview_{glb.stem}_{shot[0]}_{shot[1]:.0f}", a, b, np.abs(a - b) * 4)
+                pytest.fail(f"{glb.name} {shot[0]} az {shot[1]}: glview vs three.js IoU {iou:.3f}, "
+                            f"mean {mean:.2f}, p95 {p95:.1f}; see {path}")  # fmt: skip
+    assert errors == [], errors
+    page.close()
+    print(f"\nglview vs three.js over {len(compare_models)} glbs: worst IoU {worst[0]:.3f}, "
+          f"mean {worst[1]:.2f}, p95 {worst[2]:.1f} (of 255)")  # fmt: skip

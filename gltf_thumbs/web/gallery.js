@@ -85,6 +85,9 @@
   let readyResolve;
   const ready = new Promise((r) => { readyResolve = r; });
 
+  // performance marks: bench/profile_gallery.py lists them on its trace
+  function mark(name) { try { performance.mark(name); } catch (_) { /* no User Timing */ } }
+
   function el(tag, cls, text) {
     const e = document.createElement(tag);
     if (cls) e.className = cls;
@@ -143,7 +146,7 @@
     const lodBar = el("div", "gt-lods");
     const c = { m, index, cell, view, poster, thumb: null, lod: m.default_lod, az: m.azimuth, el: m.elevation,
                 dirty: false, drawn: false, info: null, mark: null, strip: null, frame: null, turnable: false,
-                canvas: null, ctx: null, paints: 0, shownAz: m.azimuth, shownMs: null };
+                canvas: null, ctx: null, paints: 0, shownAz: m.azimuth, shownMs: null, log: [] };
     c.mark = lodButtons(lodBar, m.lods.map((l) => l.name), m.lods.map((l) => String(l.budget ?? l.name)),
                         (name) => setLod(c, name));
     cap.appendChild(lodBar);
@@ -243,7 +246,7 @@
     c.frame = k;
     c.cell.classList.add("gt-2d");
     state.frames2d++;
-    painted(c, frameAzimuth(c, k));
+    painted(c, frameAzimuth(c, k), "2d");
   }
 
   function loadStrips() {
@@ -258,18 +261,21 @@
         state.strips++;
         turnable(c);
       }, () => { state.errors.push(c.m.name + ": cannot load its turntable strip"); }).finally(() => {
-        if (--left === 0) { state.stripsMs = performance.now() - t0; stripsDone(); }
+        if (--left === 0) { state.stripsMs = performance.now() - t0; mark("gt-strips"); stripsDone(); }
       });
     }
   }
 
-  function painted(c, az) { c.paints++; c.shownAz = az; c.shownMs = performance.now() - t0; }
+  function painted(c, az, kind) {
+    c.paints++; c.shownAz = az; c.shownMs = performance.now() - t0;
+    if (c.log.length < 64) c.log.push([c.shownMs, az, kind]); // what the bench reads: [ms, azimuth, "2d"|"3d"]
+  }
 
   function turnable(c) {
     if (c.turnable) return;
     c.turnable = true;
     c.cell.classList.add("gt-turnable");
-    if (++state.turnable === cells.length) state.turnableMs = performance.now() - t0;
+    if (++state.turnable === cells.length) { state.turnableMs = performance.now() - t0; mark("gt-turnable"); }
   }
 
   function markDirty(c) { c.dirty = true; queue(); }
@@ -329,7 +335,7 @@
       c.thumb.camera.updateProjectionMatrix();
       if (!full) renderer.clear(); // a full redraw cleared the whole canvas once
       renderer.render(c.thumb.scene, c.thumb.camera);
-      painted(c, c.thumb.azimuth);
+      painted(c, c.thumb.azimuth, "3d");
       newly += shown(c);
     }
     return newly;
@@ -360,7 +366,7 @@
       if (c.canvas.width !== px || c.canvas.height !== py) { c.canvas.width = px; c.canvas.height = py; }
       c.ctx.clearRect(0, 0, px, py);
       c.ctx.drawImage(renderer.domElement, 0, 0);
-      painted(c, c.thumb.azimuth);
+      painted(c, c.thumb.azimuth, "3d");
       newly += shown(c);
     }
     return newly;
@@ -370,6 +376,7 @@
     if (state.readyMs === null && state.loaded + state.failed === state.models &&
         cells.every((c) => c.drawn || !(c.thumb || c.remote) || offscreen(c))) {
       state.readyMs = performance.now() - t0;
+      mark("gt-ready");
       document.documentElement.dataset.gtReady = "1";
       readyResolve(state);
     }
@@ -503,7 +510,9 @@
    * WebGL starting up (seconds on SwiftShader) does not stop posters and 2D strips */
   function startWorker(status, hold) {
     document.getElementById("gt-canvas").remove();
-    loadScripts(["worker-src.js"], () => {
+    const three = new URLSearchParams(location.search).get("renderer") === "three";
+    loadScripts([three ? "worker-three-src.js" : "worker-src.js"], () => {
+      mark("gt-worker-script");
       try {
         const url = URL.createObjectURL(new Blob([global.GTWorkerSource], { type: "text/javascript" }));
         worker = new Worker(url);
@@ -514,16 +523,19 @@
       worker.onerror = (e) => { e.preventDefault(); noWebgl(status, "worker: " + (e.message || "error")); };
       worker.onmessage = (e) => fromWorker(e.data, status);
       const list = [], transfer = [];
-      for (const c of cells) {
-        cellCanvas(c);
+      // every cell's size first, then the canvases: reading a size after inserting a canvas
+      // forced a layout per cell (250 ms for 100 cells in a trace, bench/profile_gallery.py)
+      const sizes = cells.map(cellPixels);
+      cells.forEach((c, i) => {
         c.canvas3d = el("canvas", "gt-c3d");
-        c.view.appendChild(c.canvas3d); // on top; white-filled once drawn, empty (clear) before
-        const [w, h] = cellPixels(c);
+        c.view.appendChild(c.canvas3d); // on top; transparent until the worker's first frame
+        const [w, h] = sizes[i];
         const oc = c.canvas3d.transferControlToOffscreen();
         transfer.push(oc);
         list.push({ id: c.m.id, canvas: oc, w, h, bounds: c.m.bounds, az: c.az, el: c.el, lod: c.lod });
-      }
+      });
       worker.postMessage({ type: "init", cells: list }, transfer);
+      mark("gt-worker-init");
       window.addEventListener("resize", () => {
         for (const c of cells) { const [w, h] = cellPixels(c); worker.postMessage({ type: "size", id: c.m.id, w, h }); }
       });
@@ -535,7 +547,8 @@
 
   function fromWorker(m, status) {
     if (m.type === "webgl") {
-      if (m.ok) state.webgl = true;
+      mark("gt-webgl");
+      if (m.ok) { state.webgl = true; state.backend = m.backend; state.webglStartMs = m.ms; }
       else { worker.terminate(); worker = null; noWebgl(status, m.error); }
       return;
     }
@@ -549,11 +562,11 @@
     } else if (m.type === "failed") {
       fail(c, m.error);
     } else if (m.type === "drawn") {
-      painted(c, m.az);
+      painted(c, m.az, "3d");
       state.drawMs.push(m.ms);
       if (state.drawMs.length > 500) state.drawMs.shift();
       state.drawn += shown(c);
-      if (state.firstDrawMs === null) state.firstDrawMs = performance.now() - t0;
+      if (state.firstDrawMs === null) { state.firstDrawMs = performance.now() - t0; mark("gt-first-3d"); }
       checkReady();
     }
   }
@@ -607,7 +620,7 @@
   function cellState(c) {
     return { id: c.m.id, lod: c.lod, az: c.az, el: c.el, drawn: c.drawn, frame: c.frame, turnable: c.turnable,
              shown: c.drawn ? "3d" : c.frame !== null ? "2d" : "poster", paints: c.paints, shownAz: c.shownAz,
-             shownMs: c.shownMs };
+             shownMs: c.shownMs, log: c.log };
   }
 
   global.GTGallery = { state, ready, data, setAll, timeFullRedraw, info, cell: (i) => cellState(cells[i]),

@@ -21,6 +21,8 @@
  *   transforms applied and each part's colour as a vertex colour, under one
  *   material shared by every model on the page. A 100-model gallery drew 700
  *   meshes with 700 materials before, 100 with 1 after.
+ * The camera math (DEFAULTS, basis, cameraDistance) needs no three.js: the
+ * gallery's worker loads this file without it, for glview.js (plain WebGL).
  * Not reproduced: the renderer's dark part outlines (a second pass); the
  * tests leave the outline pixels out of the colour comparison.
  */
@@ -241,5 +243,5 @@
     return out.buffer;
   }
 
-  global.GTView = { DEFAULTS, basis, cameraDistance, makeRenderer, parseGlb, ThumbView, base64ToBuffer, revision: T.REVISION };
+  global.GTView = { DEFAULTS, basis, cameraDistance, makeRenderer, parseGlb, ThumbView, base64ToBuffer, revision: T ? T.REVISION : null };
 })(typeof window !== "undefined" ? window : self); // a page, or the gallery's worker
