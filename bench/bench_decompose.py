@@ -160,6 +160,87 @@ def thumbs_table(entries, corpus: Path, variants: list[tuple[str, DecomposeOptio
     )
 
 
+def parse_variant(text: str) -> tuple[str, dict]:
+    """'name:key=value,key=value' (or 'key=value,...', named by itself) ->
+    (name, DecomposeOptions overrides)."""
+    name, _, body = text.rpartition(":") if ":" in text else (text, "", text)
+    kw = {}
+    for item in filter(None, body.split(",")):
+        k, v = item.split("=", 1)
+        default = getattr(DecomposeOptions(), k)
+        if isinstance(default, bool):
+            kw[k] = v.lower() in ("1", "true")
+        elif isinstance(default, tuple):
+            kw[k] = tuple(float(x) for x in filter(None, v.strip("()").split(";")))
+        else:
+            kw[k] = type(default)(v)
+    return name or "defaults", kw
+
+
+def joint_table(entries, corpus: Path, base: dict, variants: list[tuple[str, dict]]) -> None:
+    """The joint objective of issue 6, per decomposition variant, in one run:
+    Rand Index error against the humans (as the main table) and the
+    thumbnails' silhouette IoU at LODs 7, 20, 50 (bench/_quality_metrics.py,
+    references as bench/_quality_ab.py builds them: the source as trimesh
+    loads it, the first human segmentation), with the same decomposition.
+    Variants override ``base``; the first row is ``base`` itself."""
+    import dataclasses
+
+    import trimesh
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import _quality_metrics as qm
+    from bench_quality import thumbnail_mesh
+
+    from gltf_thumbs.options import Options
+    from gltf_thumbs.pipeline import convert
+
+    lods = (7, 20, 50)
+    variants = [("A (base)", {})] + variants
+    rows = {n: [] for n, _ in variants}
+    for e in entries:
+        path = corpus / e["path"]
+        segs = [read_seg(corpus / s) for s in e["human_segmentations"]]
+        src = trimesh.load(path, process=False)
+        seg0 = np.loadtxt(corpus / sorted(e["human_segmentations"])[0], dtype=np.int64)
+        ref = qm.reference(src.vertices, src.faces, seg0 if len(seg0) == len(src.faces) else None)
+        cells = []
+        for name, kw in variants:
+            dopt = DecomposeOptions(**{**base, **kw})
+            r = convert(path, lods=lods, options=dataclasses.replace(Options(), decompose=dopt))
+            lab = r.decomposition.face_labels
+            ri = float(np.mean([rand_index_error(lab, s) for s in segs if s.size == lab.size]))
+            ious = [qm.evaluate(ref, *thumbnail_mesh(r.geometry, b))["iou"] for b in lods]
+            rows[name].append(
+                dict(category=e["category"], ri=ri, iou=ious, parts=r.decomposition.n_parts)
+            )
+            cells.append(
+                f"{ri:5.3f} {ious[0]:5.3f} {ious[1]:5.3f} {ious[2]:5.3f} {r.decomposition.n_parts:3d}"
+            )
+        print(f"{Path(e['path']).stem:>5} " + " | ".join(cells), flush=True)
+    print()
+    print(
+        f"{'variant':<40} {'RI':>6} {'worst category':>20} {'IoU7':>6} {'IoU20':>6} {'IoU50':>6} {'parts':>6}"
+    )
+    for name, _ in variants:
+        rs = rows[name]
+        cats = sorted({r["category"] for r in rs})
+        cat = {c: np.mean([r["ri"] for r in rs if r["category"] == c]) for c in cats}
+        w = max(cat, key=cat.get)
+        iou = np.mean([r["iou"] for r in rs], axis=0)
+        label = (
+            name
+            if name != "A (base)"
+            else "A (base"
+            + (": " + ",".join(f"{k}={v}" for k, v in base.items()) if base else "")
+            + ")"
+        )
+        print(
+            f"{label:<40} {np.mean([r['ri'] for r in rs]):6.3f} {w + f' {cat[w]:.3f}':>20} "
+            f"{iou[0]:6.3f} {iou[1]:6.3f} {iou[2]:6.3f} {np.mean([r['parts'] for r in rs]):6.1f}"
+        )
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--corpus", default="../shared/corpus")
@@ -173,6 +254,14 @@ def main(argv=None) -> int:
         " bend_tol values (comma-separated), e.g. --thumbs 0.2,0.3",
     )
     ap.add_argument("--render", default="", help="write a PNG per model coloured by part here")
+    ap.add_argument(
+        "--joint",
+        action="append",
+        default=None,
+        help="instead: Rand Index error AND thumbnail silhouette IoU (LODs 7/20/50) of the"
+        " --set options (A) and of each variant NAME:KEY=VALUE,KEY=VALUE (B, C, ...) in one"
+        " run; tuples as part_logit=a;b;c;d. --joint '' compares A alone",
+    )
     ap.add_argument(
         "--set",
         action="append",
@@ -192,6 +281,9 @@ def main(argv=None) -> int:
         default = getattr(DecomposeOptions(), k)
         kw[k] = type(default)(v) if not isinstance(default, bool) else v.lower() in ("1", "true")
     opts = DecomposeOptions(**kw)
+    if args.joint is not None:
+        joint_table(entries, corpus, kw, [parse_variant(v) for v in args.joint if v])
+        return 0
     if args.thumbs:
         import dataclasses
 

@@ -304,3 +304,68 @@ def patch_graph(g: Geo, patch: np.ndarray, seeds: np.ndarray, o: DecomposeOption
     bend = 1 - cosang
     kappa = np.where(side > 0, bend, o.convex_weight * bend)
     return dict(area=area, nrm=nrm, cen=cen, ea=ea, eb=eb, L=L, kappa=kappa)
+
+
+# ----------------------------------------------------------------------------
+# refinement of long faces (low-poly models)
+
+
+def longest_edge(g: Geo) -> np.ndarray:
+    """(k,) length of each valid face's longest edge."""
+    f, v = g.faces, g.vertices
+    return np.linalg.norm(v[f] - v[f[:, [1, 2, 0]]], axis=2).max(axis=1)
+
+
+def refine(
+    vertices: np.ndarray, faces: np.ndarray, h: float, max_faces: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Split every edge longer than ``h`` at its midpoint, round after round,
+    until none is longer or the next round would pass ``max_faces``.
+
+    vertices (n, 3) float64, faces (m, 3) int64 -> (vertices (n', 3),
+    faces (m', 3), parent (m',) index into ``faces`` of each new face), or
+    None when no edge is longer than ``h``. Conforming (red-green): a split
+    edge gets one midpoint shared by both its faces, and a face with 1, 2 or
+    3 split edges becomes 2, 3 or 4 faces of the same winding, so the dual
+    graph stays connected exactly where the input's is.
+    """
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    parent = np.arange(len(f))
+    done_any = False
+    while True:
+        nv = len(v)
+        a, b = f, f[:, [1, 2, 0]]  # edge i runs corner i -> i + 1
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        mark = np.linalg.norm(v[a] - v[b], axis=2) > h
+        cnt = mark.sum(axis=1)
+        if not cnt.any() or len(f) + int(cnt.sum()) > max_faces:
+            break
+        uk, inv = np.unique((lo * nv + hi)[mark], return_inverse=True)
+        v = np.vstack([v, (v[uk // nv] + v[uk % nv]) / 2])
+        mid = np.full(f.shape, -1, np.int64)
+        mid[mark] = nv + inv.ravel()
+        # rotate each face so its pattern is canonical: one split edge is
+        # edge 0, two are edges 0 and 1 (edge 2 whole)
+        r = np.where(cnt == 2, (np.argmin(mark, axis=1) + 1) % 3, np.argmax(mark, axis=1))
+        r = np.where(cnt == 3, 0, r)
+        idx = (r[:, None] + np.arange(3)) % 3
+        fv = np.take_along_axis(f, idx, 1)
+        fm = np.take_along_axis(mid, idx, 1)
+        v0, v1, v2 = fv[:, 0], fv[:, 1], fv[:, 2]
+        m0, m1, m2 = fm[:, 0], fm[:, 1], fm[:, 2]
+        out, par = [f[cnt == 0]], [parent[cnt == 0]]
+        for c, tris in (
+            (1, [(v0, m0, v2), (m0, v1, v2)]),
+            (2, [(m0, v1, m1), (v0, m0, m1), (v0, m1, v2)]),
+            (3, [(v0, m0, m2), (m0, v1, m1), (m2, m1, v2), (m0, m1, m2)]),
+        ):
+            s = cnt == c
+            if s.any():
+                for t in tris:
+                    out.append(np.stack([x[s] for x in t], axis=1))
+                    par.append(parent[s])
+        f = np.vstack(out)
+        parent = np.concatenate(par)
+        done_any = True
+    return (v, f, parent) if done_any else None

@@ -166,3 +166,56 @@ def merge_parts(
             return reg
         reg[reg == j[k]] = i[k]
         reg = np.unique(reg, return_inverse=True)[1].ravel()
+
+
+def merge_tubes(pg: dict, reg: np.ndarray, thick: np.ndarray, o: DecomposeOptions) -> np.ndarray:
+    """Third pass: join the runs of one limb cut across (a tentacle's tip and
+    its base, end to end), which the second pass keeps apart because a cut
+    across a tube is a short loop, as a limb's attachment is.
+
+    A pair of regions, neither of them the main body (largest area x
+    thickness), is merged when its boundary has no concave crease and the
+    limb goes on through it at about the same thickness:
+      conc  = mean concavity along the boundary < ``tube_conc``;
+      |log(tP / tB)| < log ``tube_thick``, tP and tB the boundary-length
+              weighted mean thickness of the patches along it on each side.
+    (A bound on the normals' bend across the boundary, convex or concave,
+    was measured and dropped: adjacent patches on a thin tube wrap around
+    it, so their normals differ by 0.15-0.4 (1 - cos) inside a tentacle as
+    at a limb's attachment; 1 - cos < 0.1 blocked nearly every merge.)
+    The pair with the least concavity goes first; after each merge the
+    statistics are recomputed (a handful of merges per model). A union that
+    bends strongly is cut again by the bent-part split, which runs next.
+    Returns (p,) region of each patch.
+    """
+    reg = np.unique(reg, return_inverse=True)[1].ravel()
+    ea, eb, L, area_p = pg["ea"], pg["eb"], pg["L"], pg["area"]
+    lt = np.log(np.maximum(thick, 1e-300))
+    lim = np.log(o.tube_thick)
+    while True:
+        R = int(reg.max()) + 1
+        if R <= 2:
+            return reg
+        vol = np.bincount(reg, weights=area_p * thick, minlength=R)
+        body = int(np.argmax(vol))
+        a, b = reg[ea], reg[eb]
+        x = (a != b) & (a != body) & (b != body)
+        if not x.any():
+            return reg
+        lo, hi = np.minimum(a[x], b[x]), np.maximum(a[x], b[x])
+        # thickness on the lo side and on the hi side of each boundary edge
+        t_lo = np.where(a[x] == lo, lt[ea[x]], lt[eb[x]])
+        t_hi = np.where(a[x] == lo, lt[eb[x]], lt[ea[x]])
+        uk, inv = np.unique(lo * R + hi, return_inverse=True)
+        w = L[x]
+        Lp = np.bincount(inv, weights=w)
+        conc = np.bincount(inv, weights=(w * pg["kappa"][x])) / np.maximum(Lp, 1e-300)
+        dt = np.abs(np.bincount(inv, weights=w * t_lo) - np.bincount(inv, weights=w * t_hi))
+        dt = dt / np.maximum(Lp, 1e-300)
+        ok = (conc < o.tube_conc) & (dt < lim)
+        if not ok.any():
+            return reg
+        k = int(np.flatnonzero(ok)[np.argmin(conc[ok])])
+        i, j = int(uk[k] // R), int(uk[k] % R)
+        reg[reg == j] = i
+        reg = np.unique(reg, return_inverse=True)[1].ravel()

@@ -9,6 +9,16 @@ Method ("concave-merge"), in the order the steps run:
    degenerate faces (they get their nearest face's label at the end), dual
    edges, connected pieces, winding made consistent per piece (only when
    it is not), normals turned outward per closed piece.
+   Low-poly models (faces with an edge longer than 1.5 patch spacings hold
+   30% of the area or more: the bearings, generated unions of 32-sided
+   cylinders, no other PSB model; the cups 22 / 21 hold 23% / 5%) get
+   their long edges split at midpoints first (``refine``, red-green, so the
+   mesh stays conforming), up to 60k faces; each input face then takes the
+   part of most of its sub-faces, by count, not area (a sliver from a foot
+   to the hip has most of its area at the hip: by area the body took it and
+   drew a flap down to the foot). Without it a face spanning a whole leg
+   joins patches across the junction: the generated quadruped's body took
+   three of its four legs (tests/test_decompose.py, golden/ images).
 2. ``patches``: ~700 geodesic Voronoi patches (one multi-source Dijkstra on
    the dual graph from one seed face per voxel, at least one per piece).
    Every later step works on patches, so its cost barely grows with faces.
@@ -31,11 +41,19 @@ Method ("concave-merge"), in the order the steps run:
    weighted logistic regression on 491 region pairs of the first pass (then
    at 1500 patches, adaptive 0.003)
    against the majority of the PSB human segmentations (neck alone: 77%).
-6. Bent parts (_decompose_bend.py): an elongated tube-like part whose
+6. Third pass (``merge_tubes``, issue 6): two regions, neither the main
+   body, are one limb cut across when their boundary has no concave crease
+   (mean concavity < 0.02) and the thickness goes on through it (ratio of
+   the patches' thickness on either side under 3). The second pass keeps
+   such pairs apart: a cut across a tube is a short loop (small neck) with
+   share 1, like a limb's attachment; what tells them apart is the crease,
+   and the body on one side. Octopus tentacles came in two or three runs
+   (20 parts; now 10, humans 9), the plier's and fish's in two.
+7. Bent parts (_decompose_bend.py): an elongated tube-like part whose
    geodesic skeleton strays more than 0.3 x its chord from straight is cut
    there (Douglas-Peucker), so a U that folds back or a sharp elbow becomes
    straight runs. The main body is left whole unless it is alone.
-7. Clean-up on patches: split regions into connected components, merge parts
+8. Clean-up on patches: split regions into connected components, merge parts
    under ``min_part_area`` into the neighbour they share the longest boundary
    with (small separate pieces: into the nearest part in space, in one
    batch), cap at ``max_parts``; part 0 = largest area x thickness, then by
@@ -61,6 +79,29 @@ segmentation (humans against the other humans 0.092, one part 0.665);
     0.0005-0.0025, w_thick 0.02-0.15), chosen
     700 / 0.0007 / 0.05 (folds 0.121 / 0.120)            0.121    fourleg 0.241
   bent-part split off / 0.2 / 0.3 (default) / 0.4        0.1203 / 0.1212 / 0.1209 / 0.1210
+
+Issue 6, the joint objective: RI error and the thumbnails' silhouette IoU at
+LODs 7 / 20 / 50 (mean over the 38 PSB models), every row from
+``bench_decompose.py --joint NAME:KEY=VALUE,...`` (each run compares its
+variants with its own base, same code; rows from separate runs agree on the
+base to 0.001).
+
+  candidate                                RI     worst cat.     IoU 7 / 20 / 50
+  issue 3 defaults (base)                  0.121  fourleg 0.241  0.778 / 0.888 / 0.908
+  previous defaults: 1500 patches,
+    12 ball steps, w_thick 0.1, adaptive
+    0.0015 (measured last session)         0.131  fourleg 0.269  0.796 / 0.900 / 0.918
+  third pass, conc < 0.02, thick < 2,
+    normal bend (1 - cos) < 0.1            0.122  fourleg 0.241  0.777 / 0.888 / 0.908
+  ... bend bound off                       0.121  fourleg 0.241  0.789 / 0.890 / 0.908
+  ... conc < 0.02, thick < 3 (default)     0.120  fourleg 0.241  0.794 / 0.891 / 0.909
+  ... conc < 0.02, thick < 4               0.120  fourleg 0.241  0.796 / 0.891 / 0.909
+  ... conc < 0.01, thick < 3               0.120  fourleg 0.241  0.793 / 0.891 / 0.909
+  ... conc < 0.03, thick < 3               0.122  fourleg 0.241  0.793 / 0.890 / 0.907
+  default third pass + min_part_area 0.015 0.125  fourleg 0.243  0.801 / 0.891 / 0.906
+  ... min_part_area 0.02                   0.128  fourleg 0.256  0.802 / 0.890 / 0.905
+  ... 1000 patches                         0.123  fourleg 0.359  0.794 / 0.891 / 0.910
+  ... adaptive 0.001                       0.124  fourleg 0.263  0.798 / 0.892 / 0.911
 
 Sensitivity: at w_thick 0.05 the neighbouring settings score 0.116-0.125
 (700, 1000, 1500 patches: 0.121, 0.124, 0.116); the patch layout moves the
@@ -95,8 +136,18 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ._decompose_bend import split_bent
-from ._decompose_geometry import Geo, dilate, medial_radius, patch_graph, patches, prepare, smooth
-from ._decompose_merge import merge_parts, merge_patches
+from ._decompose_geometry import (
+    Geo,
+    dilate,
+    longest_edge,
+    medial_radius,
+    patch_graph,
+    patches,
+    prepare,
+    refine,
+    smooth,
+)
+from ._decompose_merge import merge_parts, merge_patches, merge_tubes
 from .options import DecomposeOptions
 from .types import Decomposition, Mesh
 
@@ -118,7 +169,14 @@ def decompose(mesh: Mesh, options: DecomposeOptions = DecomposeOptions()) -> Dec
     o = options
     if o.method not in METHODS and o.method != "auto":
         raise ValueError(f"unknown decompose method {o.method!r}; one of {METHODS}")
-    g = prepare(mesh)
+    g0 = g = prepare(mesh)
+    parent = None
+    h = o.refine_edge * np.sqrt(g.total_area / o.n_patches)
+    if o.refine_edge > 0 and g.area[longest_edge(g) > h].sum() >= o.refine_share * g.total_area:
+        sub = refine(g.vertices, g.faces, h, max(o.refine_max_faces, len(g.faces)))
+        if sub is not None:
+            g = prepare(Mesh(sub[0], sub[1], mesh.source))
+            parent = sub[2][g.keep]
     patch, seeds = patches(g, o.n_patches)
     pg = patch_graph(g, patch, seeds, o)
     r = medial_radius(g, seeds, rmax=o.max_radius * g.diag, iters=o.ball_iters)
@@ -128,6 +186,8 @@ def decompose(mesh: Mesh, options: DecomposeOptions = DecomposeOptions()) -> Dec
     n_first = len(np.unique(reg))
     if o.part_logit:
         reg = merge_parts(pg, reg, o, r)
+    if o.tube_conc > 0:
+        reg = merge_tubes(pg, reg, r, o)
     cuts = 0
     if o.bend_tol > 0:
         reg, cuts = split_bent(pg, reg, r, o, g.total_area)
@@ -139,9 +199,10 @@ def decompose(mesh: Mesh, options: DecomposeOptions = DecomposeOptions()) -> Dec
         patches=int(len(seeds)),
         first_pass_regions=int(n_first),
         bend_cuts=int(cuts),
-        dropped_faces=int(len(mesh.faces) - len(g.keep)),
+        dropped_faces=int(len(mesh.faces) - len(g0.keep)),
+        refined_faces=int(len(g.faces) if parent is not None else 0),
     )
-    dec = _finish(mesh, g, pg, patch, reg, r, info)
+    dec = _finish(mesh, g0, pg, patch, reg, r, info, parent, g.area)
     info["seconds"] = time.perf_counter() - t0
     return dec
 
@@ -210,9 +271,15 @@ def _merge_small(pg: dict, reg: np.ndarray, min_area: float, max_parts: int) -> 
         reg = np.unique(reg, return_inverse=True)[1].ravel()
 
 
-def _finish(mesh: Mesh, g: Geo, pg: dict, patch, reg, thick, info: dict) -> Decomposition:
+def _finish(
+    mesh: Mesh, g: Geo, pg: dict, patch, reg, thick, info: dict, parent=None, sub_area=None
+) -> Decomposition:
     """Order parts (body 0, then by decreasing area), map patches to the
-    input faces, give degenerate faces the label of the nearest face."""
+    input faces, give degenerate faces the label of the nearest face.
+
+    ``patch`` is over the faces of the refined mesh when ``parent`` is given
+    ((r,) index into ``g``'s valid faces of each refined face, with areas
+    ``sub_area``): a face then gets the part holding most of its area."""
     n = int(reg.max()) + 1
     area = np.bincount(reg, weights=pg["area"], minlength=n)
     vol = np.bincount(reg, weights=pg["area"] * thick, minlength=n)
@@ -221,6 +288,19 @@ def _finish(mesh: Mesh, g: Geo, pg: dict, patch, reg, thick, info: dict) -> Deco
     rank = np.empty(n, np.int64)
     rank[[body] + rest] = np.arange(n)
     lab = rank[reg][patch]
+    if parent is not None:
+        votes = np.bincount(parent * n + lab, minlength=len(g.keep) * n)
+        lab = votes.reshape(len(g.keep), n).argmax(axis=1)
+        # a part can lose every vote, and areas move: order again over the
+        # input's faces (the body stays the body while it holds any face)
+        have = np.bincount(lab, minlength=n) > 0
+        area = np.where(have, np.bincount(lab, weights=g.area, minlength=n), -1.0)
+        body = 0 if have[0] else int(np.argmax(area))
+        rest = [int(i) for i in np.argsort(-area, kind="stable") if i != body and have[i]]
+        n = 1 + len(rest)
+        rank = np.zeros(len(have), np.int64)
+        rank[[body] + rest] = np.arange(n)
+        lab = rank[lab]
     m = len(mesh.faces)
     out = np.full(m, -1, np.int64)
     out[g.keep] = lab

@@ -37,6 +37,13 @@ class DecomposeOptions:
     # faces are grouped into about this many geodesic patches first (700: see
     # decompose.py, 600-1500 measured)
     n_patches: int = 700
+    # low-poly models (faces with an edge longer than refine_edge x the patch
+    # spacing sqrt(area / n_patches) hold at least refine_share of the area):
+    # such edges are split first, up to refine_max_faces faces (a face
+    # spanning a whole limb joins patches across it); refine_edge 0 = off
+    refine_edge: float = 1.5
+    refine_share: float = 0.3
+    refine_max_faces: int = 60000
     # shrinking-ball thickness: start radius (fraction of the diagonal), steps
     max_radius: float = 0.25
     ball_iters: int = 8
@@ -52,6 +59,11 @@ class DecomposeOptions:
     # second pass over whole regions: merge while
     # b0 + b1 log(neck) + b2 concavity + b3 share > 0 (() turns it off)
     part_logit: tuple = (0.016, 1.726, -8.976, -2.561)
+    # third pass: two regions, neither the main body, whose boundary has no
+    # concave crease (mean concavity < tube_conc) and where the thickness goes
+    # on (ratio under tube_thick) are one limb cut across (0 turns it off)
+    tube_conc: float = 0.02
+    tube_thick: float = 3.0
     # bent parts: split an elongated part (length >= bend_min_elongation x
     # width) where its skeleton strays more than bend_tol x chord from
     # straight (0 turns it off); pieces span at least bend_min_bins bins

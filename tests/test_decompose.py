@@ -200,6 +200,96 @@ def test_body_with_limbs_of_different_thickness():
     assert len(limb_labels) == 4, "each limb is its own part"
 
 
+def sd_round_cone(p, a, b, ra, rb):
+    """A tube from a (radius ra) to b (radius rb), radius linear along it."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    ab = b - a
+    t = np.clip(((p - a) @ ab) / (ab @ ab), 0, 1)
+    return np.linalg.norm(p - a - t[..., None] * ab, axis=-1) - (ra + (rb - ra) * t)
+
+
+def tentacles():
+    """A sphere and five tentacles tapering from radius 0.25 to 0.08."""
+    parts = [lambda p: sd_sphere(p, (0, 0, 0), 0.7)]
+    for k in range(5):
+        a = 2 * np.pi * k / 5
+        d = np.array([np.cos(a), np.sin(a), -0.3])
+        d /= np.linalg.norm(d)
+        parts.append(lambda p, d=d: sd_round_cone(p, 0.4 * d, 2.6 * d, 0.25, 0.08))
+    return surface_nets(parts, (-3.2, -3.2, -2.3), (3.2, 3.2, 0.8), 0.045)
+
+
+def test_tapered_tentacles_are_one_part_each():
+    """The third pass joins a tentacle cut across where it thins (no crease
+    there): without it (tube_conc=0) one of these tentacles comes in two."""
+    v, f, owner = tentacles()
+    mesh = Mesh(v, f, "tentacles")
+    d = decompose(mesh)
+    check_contract(mesh, d)
+    assert d.n_parts == 6
+    labels = set()
+    for k in range(1, 6):
+        share, label = part_purity(d.face_labels, owner, k)
+        assert share > 0.9 and label != 0, f"tentacle {k}"
+        labels.add(label)
+    assert len(labels) == 5
+    off = decompose(mesh, DecomposeOptions(tube_conc=0.0))
+    assert min(part_purity(off.face_labels, owner, k)[0] for k in range(1, 6)) < 0.8
+
+
+def test_low_poly_legs_are_not_swallowed():
+    """A low-poly quadruped (a union of 32-sided cylinders, faces as long as
+    the body): its long faces are split before the patches are laid out, so
+    each leg is its own part; without that (refine_edge=0) the body took
+    three of the four legs."""
+    import render_models
+
+    v, f = render_models.quadruped_source()
+    cyls = [c for cs in render_models.figure_lods()[7] for c in cs]
+    cen = v[f].mean(axis=1)
+
+    def dist(c):
+        a, b = np.asarray(c.a), np.asarray(c.b)
+        t = np.clip(((cen - a) @ (b - a)) / ((b - a) @ (b - a)), 0, 1)
+        return np.linalg.norm(cen - a - t[:, None] * (b - a), axis=1) - (c.r0 + (c.r1 - c.r0) * t)
+
+    owner = np.argmin([dist(c) for c in cyls], axis=0)  # 0 body, 2..5 legs
+    mesh = Mesh(v, f, "quadruped")
+    d = decompose(mesh)
+    check_contract(mesh, d)
+    assert d.info["refined_faces"] > len(f)
+    legs = [part_purity(d.face_labels, owner, k) for k in range(2, 6)]
+    assert all(share > 0.9 and label != 0 for share, label in legs), legs
+    assert len({label for _, label in legs}) == 4
+    off = decompose(mesh, DecomposeOptions(refine_edge=0.0))
+    assert sum(part_purity(off.face_labels, owner, k)[1] == 0 for k in range(2, 6)) >= 2
+
+
+def test_refine_is_conforming():
+    """Edge splitting keeps a closed mesh closed (every edge in two faces),
+    keeps the area and the winding, and leaves no edge longer than h."""
+    from gltf_thumbs._decompose_geometry import refine
+
+    v = np.array([[0, 0, 0], [4, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    h = 0.3
+    v2, f2, parent = refine(v, f, h, 100000)
+
+    def areas(v, f):
+        return np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]) / 2
+
+    a0, a2 = areas(v, f), areas(v2, f2)
+    for i in range(len(f)):  # same area vector (size and orientation) per face
+        assert np.allclose(a2[parent == i].sum(axis=0), a0[i])
+    e = np.sort(np.stack([f2, f2[:, [1, 2, 0]]], axis=2).reshape(-1, 2), axis=1)
+    _, count = np.unique(e, axis=0, return_counts=True)
+    assert (count == 2).all()
+    assert np.linalg.norm(v2[e[:, 0]] - v2[e[:, 1]], axis=1).max() <= h
+    assert refine(v, f, 10.0, 100000) is None
+    capped = refine(v, f, h, 200)
+    assert capped is not None and len(capped[1]) <= 200
+
+
 def test_bent_tube_is_split_into_nearly_straight_parts():
     v, f, _ = u_tube()
     mesh = Mesh(v, f, "u-tube")
