@@ -33,8 +33,40 @@ Per part (the paper's "parts descriptor"):
    slices are closest to ellipses, the first one unless another is clearly
    better (a cup's body: its axis of symmetry, not its widest extent).
    ``axis="pca"`` always slices along the first principal axis (the paper).
+   Slice radii (``radii="auto"``, the default; ``"fit"`` in the paper
+   preset): where a slice's samples stray from its fitted ellipse (mean
+   |d/r - 1| > ``radii_tol`` = 0.05) the cross-section is no ellipse (a
+   cup cut across its axis is a U: two walls and a bottom), and the slice
+   takes the ellipse inscribed in its bounding box instead, from its samples
+   and the part's vertices in the slab (samples miss the extremes). The
+   best-axis score uses the same radii. ``"extent"``: every slice so.
 5. Slices with too few samples are filled by linear interpolation from their
    neighbours and flagged in ``filled``.
+
+Measured (silhouette IoU, mean over the 38 Princeton models, LOD 7 / 20 / 50;
+bench/_quality_ab.py, A and B in one run; "ceiling" = every slice a ring):
+
+  =========================================== ===== ===== ===== =======
+  slice radii                                  7     20    50    ceiling
+  =========================================== ===== ===== ===== =======
+  fit (before)                                 0.778 0.888 0.908 0.906
+  extent from samples, best axis on fit        0.776 0.890 0.913 0.919
+  extent, samples + vertices, axis on fit      0.788 0.894 0.913 0.917
+  extent, samples + vertices, axis on extent   0.791 0.897 0.917 0.921
+  auto (tol 0.05), axis on auto (kept)         0.792 0.898 0.918 0.922
+  auto, tol 0.03 / 0.07 (with keep, gain)      0.795 / 0.806 at 7, within 0.002 at 20, 50
+  support-function fit (8 directions)          0.776 0.892 0.916 0.921
+  =========================================== ===== ===== ===== =======
+
+The fitted radii had made more cylinders worse on squat parts (cup 21: LOD 7
+0.826, LOD 50 0.787; with auto 0.94 / 0.95): the "ceiling" of the fit was
+below its own LOD 50. The support-function fit (ellipse whose widths match
+the slice's widths in 8 directions) is ruined by thin flat slices (tables
+141/142: 0.909 -> 0.847). Twice the samples (12000) or other slice counts
+(200, 480): within 0.002, or worse at LOD 50 (200: 0.915). Boxy parts (321,
+322: 0.84) stay the worst: an ellipse misses a box's corners either way.
+Costs: the worst human segment's distance at LOD 20 / 50 grew 0.0085 ->
+0.0090 / 0.0071 -> 0.0079 (extents inscribe boxes: 362's square plinth).
 """
 
 from __future__ import annotations
@@ -58,7 +90,7 @@ def describe(
     n_samples = np.maximum(
         options.min_samples_per_part, np.round(options.n_samples * part_area / total_area)
     ).astype(int)
-    frames, extents, samples = [], [], []
+    frames, extents, samples, part_verts = [], [], [], []
     for p in range(decomposition.n_parts):
         faces = np.flatnonzero(labels == p)
         pts = sample_surface(tri[faces], face_area[faces], n_samples[p], options.seed + p)
@@ -70,6 +102,7 @@ def describe(
         frames.append((rotation, center))
         extents.append((float(xs.min()), float(xs.max())))
         samples.append(pts)
+        part_verts.append(verts)
 
     lengths = np.array([hi - lo for lo, hi in extents])
     n_slices = _slice_counts(lengths, n_samples, options)
@@ -78,7 +111,8 @@ def describe(
         rotation, center = frames[p]
         lo, hi = extents[p]
         local = (samples[p] - center) @ rotation  # PCA frame
-        centers, radii, filled = measure_slices(local, lo, hi, n_slices[p], options)
+        outline = (part_verts[p] - center) @ rotation if options.radii != "fit" else None
+        centers, radii, filled = measure_slices(local, lo, hi, n_slices[p], options, outline)
         parts.append(
             Part(
                 rotation=rotation,
@@ -169,11 +203,18 @@ def _slice_counts(lengths: np.ndarray, n_samples: np.ndarray, options: DescribeO
 
 
 def measure_slices(
-    local: np.ndarray, lo: float, hi: float, n: int, options: DescribeOptions = DescribeOptions()
+    local: np.ndarray,
+    lo: float,
+    hi: float,
+    n: int,
+    options: DescribeOptions = DescribeOptions(),
+    outline: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Skeleton point and radii of ``n`` slices of points ``local`` (s, 3), PCA frame.
 
-    Returns centers (n, 2), radii (n, 2) and filled (n,) bool.
+    ``outline`` (v, 3), PCA frame: more points of the part (its vertices)
+    that count for the slices' extents only (``options.radii`` "extent" and
+    "auto"). Returns centers (n, 2), radii (n, 2) and filled (n,) bool.
     """
     span = max(hi - lo, 1e-300)
     k = np.clip(((local[:, 0] - lo) / span * n).astype(int), 0, n - 1)
@@ -215,6 +256,9 @@ def measure_slices(
         np.maximum.at(reach, k, np.abs(yz - centers[k]))
         radii = np.where(count[:, None] > 0, np.minimum(radii, np.maximum(reach, 1e-300)), radii)
 
+    if options.radii != "fit":
+        centers, radii = _extent_radii(local, k, n, centers, radii, options, outline, lo, span)
+
     filled = count < max(2, options.min_samples_per_slice // 2)
     if filled.all():  # hopeless part: one ellipse from all points
         c = yz.mean(axis=0)
@@ -229,3 +273,37 @@ def measure_slices(
     floor = 1e-4 * span
     radii = np.maximum(radii, floor)
     return centers, radii, filled
+
+
+def _extent_radii(local, k, n, centers, radii, options, outline, lo, span):
+    """Slices' centres and radii from their extents along y and z (see header).
+
+    ``"extent"``: every slice is the ellipse inscribed in its bounding box
+    (samples and ``outline`` points in the slab). ``"auto"``: only the slices
+    whose samples stray from their fitted ellipse by more than
+    ``options.radii_tol`` (mean |d/r - 1|), where the fit is no ellipse.
+    """
+    yz = local[:, 1:]
+    pts, kk = yz, k
+    if outline is not None and len(outline):
+        at = (outline[:, 0] - lo) / span * n
+        ko = np.clip(np.floor(at).astype(int), 0, n - 1)  # the tips' vertices: the end slabs
+        # a vertex on a boundary between two slabs belongs to both
+        on = (np.abs(at - np.round(at)) < 1e-9) & (np.round(at) > 0) & (np.round(at) < n)
+        pts = np.vstack([yz, outline[:, 1:], outline[on, 1:]])
+        kk = np.concatenate([k, ko, np.round(at[on]).astype(int) - 1])
+    hi_ = np.full((n, 2), -np.inf)
+    lo_ = np.full((n, 2), np.inf)
+    np.maximum.at(hi_, kk, pts)
+    np.minimum.at(lo_, kk, pts)
+    have = np.isfinite(hi_).all(axis=1) & (np.bincount(k, minlength=n) >= 2)
+    hi_[~have], lo_[~have] = 0.0, 0.0  # empty slabs: keep the fit (and no inf - inf)
+    box_c = np.where(have[:, None], (hi_ + lo_) / 2, centers)
+    box_r = np.where(have[:, None], (hi_ - lo_) / 2, radii)
+    if options.radii == "extent":
+        return box_c, box_r
+    e = (yz - centers[k]) / np.maximum(radii[k], 1e-300)
+    stray = np.abs(np.sqrt((e * e).sum(axis=1)) - 1)
+    resid = np.bincount(k, stray, n) / np.maximum(np.bincount(k, minlength=n), 1)
+    use = have & (resid > options.radii_tol)
+    return np.where(use[:, None], box_c, centers), np.where(use[:, None], box_r, radii)

@@ -94,6 +94,12 @@ class DescribeOptions:
     axis_gain: float = 0.7
     # radii at most the slice's farthest sample from its centre (paper: off)
     clamp_radii: bool = True
+    # slice radii: "fit" = the least-squares ellipse (paper); "extent" = the
+    # ellipse inscribed in the slice's bounding box (samples + vertices);
+    # "auto" = the extent where the fit strays (mean |d/r - 1| > radii_tol),
+    # a cup's U-shaped cross-sections (describe.py header has the numbers)
+    radii: str = "auto"
+    radii_tol: float = 0.05
     seed: int = 0
 
 
@@ -105,6 +111,18 @@ class ApproximateOptions:
     min_error: float = 1e-4
     # a d-cylinder spans at least this many slices
     min_slices: int = 2
+    # budgets below the part count keep "volume" = the largest parts (paper),
+    # or "silhouette" = the parts adding the most to the model's silhouette in
+    # keep_res px masks from 7 views, none adding under keep_min of it (the
+    # budget left splits the kept parts); approximate.py header has numbers
+    keep: str = "silhouette"
+    keep_res: int = 64
+    keep_min: float = 0.03
+    # which d-cylinder to cut, where: "worst" = the one of largest error, at
+    # its slice of largest error (paper); "best" = the same one, where its two
+    # halves' error is least; "gain" = the one whose error falls most when
+    # cut at its best cut
+    split: str = "gain"
 
 
 @dataclass(frozen=True)
@@ -152,11 +170,13 @@ def with_preset(options: Options, preset: str) -> Options:
     from dataclasses import replace
 
     if preset == "default":  # the knobs a preset sets, back to their defaults
-        d, g = DescribeOptions(), GeometryOptions()
-        return replace(options, describe=replace(options.describe, axis=d.axis, clamp_radii=d.clamp_radii),
+        d, a, g = DescribeOptions(), ApproximateOptions(), GeometryOptions()
+        return replace(options, describe=replace(options.describe, axis=d.axis, clamp_radii=d.clamp_radii, radii=d.radii),
+                       approximate=replace(options.approximate, keep=a.keep, split=a.split),
                        geometry=replace(options.geometry, rings=g.rings), preset="default")  # fmt: skip
     if preset == "paper":
-        return replace(options, describe=replace(options.describe, axis="pca", clamp_radii=False),
+        return replace(options, describe=replace(options.describe, axis="pca", clamp_radii=False, radii="fit"),
+                       approximate=replace(options.approximate, keep="volume", split="worst"),
                        geometry=replace(options.geometry, rings="ends"), preset="paper")  # fmt: skip
     raise ValueError(f"unknown preset {preset!r} (choose from {', '.join(PRESETS)})")
 

@@ -75,3 +75,33 @@ def test_samples_are_uniform_by_area():
     pts = sample_surface(tris, areas, 20000, 0)
     share = np.mean(pts[:, 2] > 0.5)
     assert share == pytest.approx(0.9, abs=0.01)
+
+
+def test_u_shaped_slices_take_their_extent():
+    """A cup cut across its axis: each slice is a U (two walls and a bottom).
+
+    The least-squares ellipse of a U is far off (its centre moves towards the
+    open side and its radius grows); ``radii="auto"`` sees the fit stray and
+    takes the ellipse inscribed in the slice's bounding box instead."""
+    rng = np.random.default_rng(0)
+    t = rng.random(6000) * np.pi  # a half circle, open at the top (z > 0)
+    wall = np.where(rng.random(6000) < 0.5, 1.0, 0.85)  # outer and inner wall
+    x = rng.random(6000) * 10
+    pts = np.column_stack([x, wall * np.cos(t), -wall * np.sin(t)])
+    c_fit, r_fit, _ = measure_slices(pts, 0, 10, 10, DescribeOptions(radii="fit"))
+    c, r, _ = measure_slices(pts, 0, 10, 10, DescribeOptions(radii="auto"))
+    np.testing.assert_allclose(r, np.tile([1.0, 0.5], (10, 1)), rtol=0.02)
+    np.testing.assert_allclose(c, np.tile([0.0, -0.5], (10, 1)), atol=0.02)
+    assert (np.abs(r_fit[:, 1] - 0.5) > 0.05).all()  # the fit is >10% off: no ellipse of the U
+
+
+def test_extent_counts_the_vertices():
+    """Vertices in a slab count for its extent: a coarse mesh's samples miss
+    the extremes, its vertices do not."""
+    rng = np.random.default_rng(1)
+    pts = np.column_stack([rng.random(400) * 4, rng.random(400) * 1.6 - 0.8, rng.random(400) - 0.5])
+    verts = np.array([[0.0, -1, -0.5], [4, 1, 0.5], [2, 1, -0.5], [2, -1, 0.5]])
+    _, r, _ = measure_slices(pts, 0, 4, 2, DescribeOptions(radii="extent"), outline=verts)
+    np.testing.assert_allclose(r, [[1.0, 0.5], [1.0, 0.5]], atol=1e-9)
+    _, r0, _ = measure_slices(pts, 0, 4, 2, DescribeOptions(radii="extent"))
+    assert (r0[:, 0] < 0.81).all()
