@@ -369,3 +369,30 @@ def refine(
         parent = np.concatenate(par)
         done_any = True
     return (v, f, parent) if done_any else None
+
+
+def span_vote(g: Geo, sub: Geo, parent: np.ndarray, lab: np.ndarray, n: int) -> np.ndarray:
+    """(k,) label of each face of ``g`` from the labels ``lab`` (r,) of its
+    sub-faces in the refined ``sub`` (``parent`` (r,) maps them to ``g``):
+    the label whose sub-faces span the longest stretch of the face along its
+    longest edge (ties: the larger area).
+
+    Not by area nor by count: a sliver from a foot up to the hip (the
+    retriangulated side of a cylinder union) has most of its area, and of
+    its sub-faces, at its wide end, in the body, but lies along the leg; by
+    area the body took it and drew a flap down to the foot."""
+    f, v = g.faces, g.vertices
+    e = v[f[:, [1, 2, 0]]] - v[f]  # (k, 3, 3) edge vectors
+    length = np.linalg.norm(e, axis=2)
+    u = e[np.arange(len(f)), np.argmax(length, axis=1)]
+    u /= np.maximum(np.linalg.norm(u, axis=1), 1e-300)[:, None]
+    t = np.einsum("rcj,rj->rc", sub.vertices[sub.faces] - v[f[parent, 0]][:, None], u[parent])
+    key = parent * n + lab
+    hi = np.full(len(f) * n, -np.inf)
+    lo = np.full(len(f) * n, np.inf)
+    np.maximum.at(hi, key, t.max(axis=1))
+    np.minimum.at(lo, key, t.min(axis=1))
+    span = np.where(np.isfinite(hi), hi - lo, -1.0)
+    area = np.bincount(key, weights=sub.area, minlength=len(f) * n)
+    score = span + 1e-6 * area / np.maximum(area.max(), 1e-300) * np.maximum(length.max(), 1e-300)
+    return score.reshape(len(f), n).argmax(axis=1)

@@ -14,9 +14,13 @@ Method ("concave-merge"), in the order the steps run:
    cylinders, no other PSB model; the cups 22 / 21 hold 23% / 5%) get
    their long edges split at midpoints first (``refine``, red-green, so the
    mesh stays conforming), up to 60k faces; each input face then takes the
-   part of most of its sub-faces, by count, not area (a sliver from a foot
-   to the hip has most of its area at the hip: by area the body took it and
-   drew a flap down to the foot). Without it a face spanning a whole leg
+   part whose sub-faces span most of its length (``span_vote``). By area,
+   a sliver from a foot up to the hip (most of its area at the hip) went to
+   the body, which drew a flap down to the foot; by count of sub-faces
+   (about area again, where the sliver is wider than a sub-face) 3 such
+   faces stayed: a white strip between the figure's legs in golden/; by
+   span none (13 of the quadruped's 2978 faces move, 0.6% of its area).
+   Without the refinement a face spanning a whole leg
    joins patches across the junction: the generated quadruped's body took
    three of its four legs (tests/test_decompose.py, golden/ images).
 2. ``patches``: ~700 geodesic Voronoi patches (one multi-source Dijkstra on
@@ -44,7 +48,7 @@ Method ("concave-merge"), in the order the steps run:
 6. Third pass (``merge_tubes``, issue 6): two regions, neither the main
    body, are one limb cut across when their boundary has no concave crease
    (mean concavity < 0.02) and the thickness goes on through it (ratio of
-   the patches' thickness on either side under 3). The second pass keeps
+   the patches' thickness on either side under 4). The second pass keeps
    such pairs apart: a cut across a tube is a short loop (small neck) with
    share 1, like a limb's attachment; what tells them apart is the crease,
    and the body on one side. Octopus tentacles came in two or three runs
@@ -54,10 +58,11 @@ Method ("concave-merge"), in the order the steps run:
    there (Douglas-Peucker), so a U that folds back or a sharp elbow becomes
    straight runs. The main body is left whole unless it is alone.
 8. Clean-up on patches: split regions into connected components, merge parts
-   under ``min_part_area`` into the neighbour they share the longest boundary
-   with (small separate pieces: into the nearest part in space, in one
-   batch), cap at ``max_parts``; part 0 = largest area x thickness, then by
-   area.
+   under ``min_part_area`` (0.75% of the area; issue 3 had 1%, which merged
+   the table 142's legs of 0.7-0.9% into its top) into the neighbour they
+   share the longest boundary with (small separate pieces: into the
+   nearest part in space, in one batch), cap at ``max_parts``; part 0 =
+   largest area x thickness, then by area.
 
 Measured with bench/bench_decompose.py (``make bench-decompose``) on the 38
 PSB models of the corpus: mean Rand Index error against every human
@@ -102,6 +107,26 @@ base to 0.001).
   ... min_part_area 0.02                   0.128  fourleg 0.256  0.802 / 0.890 / 0.905
   ... 1000 patches                         0.123  fourleg 0.359  0.794 / 0.891 / 0.910
   ... adaptive 0.001                       0.124  fourleg 0.263  0.798 / 0.892 / 0.911
+  ... tube_thick 4                         0.119  fourleg 0.241  0.797 / 0.891 / 0.908
+  ... min_part_area 0.012                  0.121  fourleg 0.241  0.798 / 0.891 / 0.906
+  ... second pass b0 + 0.25 (merges more)  0.123  fourleg 0.257  0.801 / 0.892 / 0.908
+  ... second pass b0 - 0.25                0.129  cup 0.282      0.793 / 0.892 / 0.912
+  ... adaptive 0.0009                      0.124  fourleg 0.308  0.797 / 0.892 / 0.909
+  (that run's base, with the refinement: 0.119  fourleg 0.241  0.794 / 0.891 / 0.908)
+
+From here the describe / approximate changes of 277ee49 (extent radii,
+parts kept by silhouette, look-ahead cuts) are in: the same decomposition
+scores higher IoU, so only rows of one run compare.
+
+  tube_thick 4 (base)                      0.119  fourleg 0.241  0.822 / 0.902 / 0.919
+  ... second pass b0 + 0.10 / + 0.15       0.121 / 0.122 (fourleg 0.257)  0.825-0.826 / 0.902 / 0.919
+  ... min_part_area 0.005                  0.117  fourleg 0.240  0.819 / 0.900 / 0.919
+  ... min_part_area 0.0075                 0.118  fourleg 0.240  0.823 / 0.903 / 0.921
+  issue-6 pass, thick 3, area 0.01 (base)  0.119  fourleg 0.241  0.819 / 0.902 / 0.920
+  ... thick 4, min_part_area 0.0075
+      (default)                            0.118  fourleg 0.240  0.823 / 0.903 / 0.921
+  ... thick 4, min_part_area 0.006         0.118  fourleg 0.240  0.821 / 0.902 / 0.921
+  ... thick 4, area 0.0075, b0 + 0.10      0.120  fourleg 0.240  0.819 / 0.902 / 0.920
 
 Sensitivity: at w_thick 0.05 the neighbouring settings score 0.116-0.125
 (700, 1000, 1500 patches: 0.121, 0.124, 0.116); the patch layout moves the
@@ -146,6 +171,7 @@ from ._decompose_geometry import (
     prepare,
     refine,
     smooth,
+    span_vote,
 )
 from ._decompose_merge import merge_parts, merge_patches, merge_tubes
 from .options import DecomposeOptions
@@ -202,7 +228,7 @@ def decompose(mesh: Mesh, options: DecomposeOptions = DecomposeOptions()) -> Dec
         dropped_faces=int(len(mesh.faces) - len(g0.keep)),
         refined_faces=int(len(g.faces) if parent is not None else 0),
     )
-    dec = _finish(mesh, g0, pg, patch, reg, r, info, parent, g.area)
+    dec = _finish(mesh, g0, pg, patch, reg, r, info, parent, g)
     info["seconds"] = time.perf_counter() - t0
     return dec
 
@@ -272,14 +298,14 @@ def _merge_small(pg: dict, reg: np.ndarray, min_area: float, max_parts: int) -> 
 
 
 def _finish(
-    mesh: Mesh, g: Geo, pg: dict, patch, reg, thick, info: dict, parent=None, sub_area=None
+    mesh: Mesh, g: Geo, pg: dict, patch, reg, thick, info: dict, parent=None, sub=None
 ) -> Decomposition:
     """Order parts (body 0, then by decreasing area), map patches to the
     input faces, give degenerate faces the label of the nearest face.
 
-    ``patch`` is over the faces of the refined mesh when ``parent`` is given
-    ((r,) index into ``g``'s valid faces of each refined face, with areas
-    ``sub_area``): a face then gets the part holding most of its area."""
+    ``patch`` is over the faces of the refined mesh ``sub`` when ``parent``
+    is given ((r,) index into ``g``'s valid faces of each refined face): a
+    face then gets the part that spans most of its length (``span_vote``)."""
     n = int(reg.max()) + 1
     area = np.bincount(reg, weights=pg["area"], minlength=n)
     vol = np.bincount(reg, weights=pg["area"] * thick, minlength=n)
@@ -289,8 +315,7 @@ def _finish(
     rank[[body] + rest] = np.arange(n)
     lab = rank[reg][patch]
     if parent is not None:
-        votes = np.bincount(parent * n + lab, minlength=len(g.keep) * n)
-        lab = votes.reshape(len(g.keep), n).argmax(axis=1)
+        lab = span_vote(g, sub, parent, lab, n)
         # a part can lose every vote, and areas move: order again over the
         # input's faces (the body stays the body while it holds any face)
         have = np.bincount(lab, minlength=n) > 0

@@ -31,7 +31,8 @@ class DecomposeOptions:
 
     method: str = "concave-merge"  # the only method ("auto" means it too)
     # parts smaller than this share of the total area are merged into a neighbour
-    min_part_area: float = 0.01
+    # (0.0075: table legs of 0.7-0.9% were merged into the top at 0.01)
+    min_part_area: float = 0.0075
     max_parts: int = 48
     seed: int = 0  # unused: the method is deterministic; kept for the interface
     # faces are grouped into about this many geodesic patches first (700: see
@@ -63,7 +64,7 @@ class DecomposeOptions:
     # concave crease (mean concavity < tube_conc) and where the thickness goes
     # on (ratio under tube_thick) are one limb cut across (0 turns it off)
     tube_conc: float = 0.02
-    tube_thick: float = 3.0
+    tube_thick: float = 4.0
     # bent parts: split an elongated part (length >= bend_min_elongation x
     # width) where its skeleton strays more than bend_tol x chord from
     # straight (0 turns it off); pieces span at least bend_min_bins bins
