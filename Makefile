@@ -42,6 +42,10 @@ bench: setup ## time each stage and size each glb over the corpus
 bench-decompose: setup ## decomposition vs the PSB human segmentations: Rand Index error per model/category, s/model
 	$(PY) bench/bench_decompose.py --corpus $(CORPUS)
 
+.PHONY: bench-decompose-joint
+bench-decompose-joint: setup ## decomposition, joint objective: RI error and thumbnail silhouette IoU at LODs 7/20/50 per PSB model (~2 min)
+	$(PY) bench/bench_decompose.py --corpus $(CORPUS) --joint ''
+
 .PHONY: bench-batch
 bench-batch: setup ## models/s of `batch` with 1, 2, N local workers and a loopback Dask cluster (corpus psb/)
 	$(PY) bench/bench_batch.py --corpus $(CORPUS)

@@ -11,6 +11,15 @@ the two labelings (never over the O(m^2) pairs).
 
     .venv/bin/python bench/bench_decompose.py --corpus ../shared/corpus
     make bench-decompose
+
+The joint objective of issue 6 (``--joint``, ``make bench-decompose-joint``):
+per model and variant, the RI error and the silhouette IoU of the thumbnails
+the whole pipeline makes from that decomposition at LODs 7 / 20 / 50, then
+one summary row per variant; variants are compared in one run, model by
+model, because the other stages change too:
+
+    .venv/bin/python bench/bench_decompose.py --joint 'thick3:tube_thick=3' \
+        --joint 'area1:min_part_area=0.01'
 """
 
 from __future__ import annotations
