@@ -395,6 +395,14 @@ def test_drag_turns_the_2d_strip_without_webgl(library, browser):
     assert _iou(_mask(a3), _mask(a)) >= 0.9, "dragging back did not show the poster's view"
     print(f"\n2D strip: frame {k} ({after['shownAz']:.0f} deg), {changed:.1%} of the cell changed, "
           f"IoU with pyrender {iou_new:.3f} (old view {iou_old:.3f}); turnable at {st['turnableMs']:.0f} ms")  # fmt: skip
+    # without WebGL a LOD button cannot change the image: the cell says which LOD it shows
+    coarse = m0["lods"][-1]["name"]
+    page.locator(".gt-cell").nth(0).locator(f'button.gt-lod[data-lod="{coarse}"]').click()
+    assert page.locator(".gt-view").nth(0).get_attribute("data-note") == (
+        f"3D off: the image shows {sp['lod']}"
+    )
+    page.locator(".gt-cell").nth(0).locator(f'button.gt-lod[data-lod="{sp["lod"]}"]').click()
+    assert page.locator(".gt-view").nth(0).get_attribute("data-note") is None
     assert errors == []
     page.close()
 
@@ -404,6 +412,11 @@ def test_3d_takes_over_at_the_strip_angle(library, browser):
     page, errors = _open_turnable(browser, (library / "index.html").as_uri() + "?hold3d")
     assert page.evaluate("GTGallery.state.mode") == "worker"
     _drag(page, 0, 100)  # -60 deg: two frames on
+    # a LOD picked before the 3D view is there: the 2D strip cannot show it, the cell says so
+    m1 = _manifest(library / "index.html")["models"][1]
+    coarse1 = m1["lods"][-1]["name"]
+    page.locator(".gt-cell").nth(1).locator(f'button.gt-lod[data-lod="{coarse1}"]').click()
+    assert page.locator(".gt-view").nth(1).get_attribute("data-note") == f"{coarse1}: loading 3D…"
     two_d = page.evaluate("GTGallery.cell(0)")
     assert two_d["shown"] == "2d" and two_d["paints"] >= 1
     s2d = _shot(page, 0)
@@ -414,6 +427,9 @@ def test_3d_takes_over_at_the_strip_angle(library, browser):
     page.evaluate("new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r)))")
     three_d = page.evaluate("GTGallery.cell(0)")
     assert three_d["shown"] == "3d"
+    # the picked LOD is what 3D shows, and the note is gone
+    assert page.evaluate("GTGallery.cell(1).lod") == coarse1
+    assert page.locator(".gt-view").nth(1).get_attribute("data-note") is None
     # the 3D view starts at the frame on screen, not at the pointer's unsnapped azimuth
     assert three_d["az"] == pytest.approx(two_d["shownAz"]) and three_d["shownAz"] == pytest.approx(
         two_d["shownAz"]
@@ -490,7 +506,8 @@ COMPARE_JS = """async ({b64, size, shots}) => {
 
 @pytest.fixture(scope="module")
 def compare_models(tmp_path_factory) -> list[Path]:
-    """The example figure and the table, quantized (the default) and as float32."""
+    """The example figure and the table as glb.py writes them (one POSITION/NORMAL accessor
+    pair shared by every part and LOD, an index accessor per part), quantized and float32."""
     from test_viewers import _table_obj
 
     from gltf_thumbs import example

@@ -79,7 +79,9 @@
   const cells = [];
   const byId = new Map();
   const POSTER_STRIP = !new URLSearchParams(location.search).has("posterimg"); // see the header
+  const C2D_GPU = new URLSearchParams(location.search).get("c2d") === "gpu"; // see context2d
   let renderer = null, canvas = null, allDirty = true, frameQueued = false, sizeW = 0, sizeH = 0;
+  let webglOff = false;
   let mode = "blit";
   let worker = null; // mode "worker": the 3D views live in a Worker (worker.js)
   let readyResolve;
@@ -179,13 +181,23 @@
     c.info.textContent = bits.join(" · ");
   }
 
-  function setLod(c, name) {
+  function setLod(c, name, all) {
     if (!c.m.lods.some((l) => l.name === name)) return;
     c.lod = name;
     c.mark(name);
     describe(c);
     if (c.thumb) { c.thumb.setLod(name); markDirty(c); }
     if (worker) worker.postMessage({ type: "lod", id: c.m.id, lod: name });
+    if (!c.drawn) { // the 2D strip and poster show one LOD only: say so, and hurry the 3D view
+      const strip = (c.m.sprite && c.m.sprite.lod) || c.m.default_lod;
+      note(c, name === strip ? "" : webglOff ? "3D off: the image shows " + strip : name + ": loading 3D…");
+      if (!all) hurry(c);
+    }
+  }
+
+  /** A line over the cell's image (a LOD picked before its 3D view is there); "" clears it. */
+  function note(c, text) {
+    if (text) c.view.dataset.note = text; else delete c.view.dataset.note;
   }
 
   function attachDrag(c) {
@@ -193,6 +205,7 @@
     c.view.addEventListener("pointerdown", (e) => {
       if (e.button !== 0) return;
       last = [e.clientX, e.clientY];
+      hurry(c); // turned before its 3D view is there: load this model next
       c.view.setPointerCapture(e.pointerId);
       c.view.classList.add("gt-dragging");
       e.preventDefault();
@@ -221,6 +234,10 @@
   }
   function frameAzimuth(c, k) { const sp = c.m.sprite; return (sp.azimuth + 360 * k / sp.frames) % 360; }
 
+  // the cells' 2D canvases (2D strip turns) are software canvases, painted with the page
+  // instead of being GPU layers of their own (?c2d=gpu: the browser's default)
+  function context2d(cv) { return cv.getContext("2d", C2D_GPU ? {} : { willReadFrequently: true }); }
+
   function cellCanvas(c) {
     if (!c.canvas) {
       c.canvas = el("canvas", "gt-c2d");
@@ -237,7 +254,7 @@
     const dpr = Math.min(window.devicePixelRatio || 1, 2);
     const px = Math.max(1, Math.round(r.width * dpr)), py = Math.max(1, Math.round(r.height * dpr));
     if (cv.width !== px || cv.height !== py) { cv.width = px; cv.height = py; }
-    if (!c.ctx) c.ctx = cv.getContext("2d");
+    if (!c.ctx) c.ctx = context2d(cv);
     const s = c.m.sprite.size, side = Math.min(px, py);
     c.ctx.imageSmoothingQuality = "high";
     c.ctx.fillStyle = "#fff";
@@ -310,6 +327,7 @@
     if (c.drawn) return 0;
     c.drawn = true;
     c.cell.classList.add("gt-3d");
+    note(c, "");
     turnable(c);
     if (mode === "scissor" && c.canvas) c.canvas.style.visibility = "hidden"; // the 3D shows behind
     return 1;
@@ -388,11 +406,25 @@
   }
 
   // ---- loading: one data script per model, a few at a time ----
-  let next = 0, inFlight = 0;
-  const PARALLEL = 8;
+  // in page order, except cells the user turned or re-LODed first (hurry)
+  let next = 0, inFlight = 0, pumping = false;
+  const PARALLEL = 8, urgent = [];
+  function nextCell() {
+    while (urgent.length) { const c = urgent.shift(); if (!c.requested) return c; }
+    while (next < cells.length) { const c = cells[next++]; if (!c.requested) return c; }
+    return null;
+  }
+  function hurry(c) {
+    if (c.requested || c.drawn || webglOff) return;
+    urgent.push(c);
+    if (pumping) pump(); // else the first when loading starts (after the strips, or go3d())
+  }
   function pump() {
-    while (inFlight < PARALLEL && next < cells.length) {
-      const c = cells[next++];
+    pumping = true;
+    while (inFlight < PARALLEL) {
+      const c = nextCell();
+      if (!c) break;
+      c.requested = true;
       inFlight++;
       const s = document.createElement("script");
       s.src = c.m.data;
@@ -432,7 +464,7 @@
       let pick = name;
       if (name === "finest") pick = budgets[0];
       else if (name === "coarsest") pick = budgets[budgets.length - 1];
-      if (budgets.includes(pick)) setLod(c, pick);
+      if (budgets.includes(pick)) setLod(c, pick, true);
     }
     markAll(name);
   }
@@ -472,12 +504,14 @@
     if (off) noWebgl(status, "turned off (?nowebgl)");
     // the worker starts at once: starting it after the strips were decoded kept the page
     // busy (its 650 KB script, the canvases, the models) just when it became turnable (bench)
+    else if (mode === "worker" && q.has("late")) strips.then(() => requestAnimationFrame(() => requestAnimationFrame(() => startWorker(status, q.has("hold3d")))));
     else if (mode === "worker") startWorker(status, q.has("hold3d"));
     else loadScripts(["three.bundle.js", "view.js"], () => startMain(status, q), (e) => noWebgl(status, e));
   }
 
   function noWebgl(status, why) {
     renderer = null;
+    webglOff = true;
     document.body.classList.add("gt-no-webgl");
     status.textContent = "3D off (" + why + "): showing posters";
     if (state.readyMs === null) {
@@ -527,9 +561,9 @@
       // forced a layout per cell (250 ms for 100 cells in a trace, bench/profile_gallery.py)
       const sizes = cells.map(cellPixels);
       cells.forEach((c, i) => {
+        const [w, h] = sizes[i];
         c.canvas3d = el("canvas", "gt-c3d");
         c.view.appendChild(c.canvas3d); // on top; transparent until the worker's first frame
-        const [w, h] = sizes[i];
         const oc = c.canvas3d.transferControlToOffscreen();
         transfer.push(oc);
         list.push({ id: c.m.id, canvas: oc, w, h, bounds: c.m.bounds, az: c.az, el: c.el, lod: c.lod });
