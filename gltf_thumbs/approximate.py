@@ -64,7 +64,14 @@ bench/_quality_ab.py with the decompose of the day, A and B in one run):
   silhouette + keep_min 0.03, gain (kept)        0.8083 0.8991 0.9195
   silhouette + keep_min 0.04 / 0.05 / 0.08, gain 0.8073 / 0.8036 / 0.7827 at 7
   gain, radii fit (split alone, vs 0.778 ...)    0.7797 0.8932 0.9129
+  kept, weights (0.2, 0.6, 0.2)                  0.8051 0.8999 0.9196
+  kept, weights (0.5, 0.25, 0.25)                0.8080 0.8993 0.9197
+  kept, weights (0.25, 0.25, 0.5)                0.8069 0.8997 0.9197
+  kept, weights (0.1, 0.8, 0.1)                  0.8012 0.8977 0.9187
+  kept, min_error 0 (the budgets are used anyway) 0.8083 0.8991 0.9196
   ============================================= ====== ====== ======
+The paper's equal weights stay. Files written before ``keep`` and ``split``
+existed regenerate with volume / worst (options.apply_settings).
 
 Whole change against the previous defaults, in one run of
 ``bench/_quality_ab.py --base describe.radii=fit,approximate.keep=volume,

@@ -67,6 +67,13 @@ the slice's widths in 8 directions) is ruined by thin flat slices (tables
 322: 0.84) stay the worst: an ellipse misses a box's corners either way.
 Costs: the worst human segment's distance at LOD 20 / 50 grew 0.0085 ->
 0.0090 / 0.0071 -> 0.0079 (extents inscribe boxes: 362's square plinth).
+Rejected too, with keep="silhouette" and split="gain" (0.808 / 0.899 /
+0.920): growing a strayed slice's ellipse to its points' convex-hull area
+(a box's corners back): 0.805 / 0.896 / 0.915; all radii x0.95 or x1.05
+(is there a bias?): 0.798 / 0.892 / 0.911 and 0.800 / 0.882 / 0.897, no.
+Known: a table top (141) whose part holds the legs' tops has slices made
+wide and thick by the stubs; more cylinders follow them (LOD 7 0.939, LOD 50
+0.909) - a decomposition matter as much as a slicing one.
 """
 
 from __future__ import annotations
@@ -301,9 +308,11 @@ def _extent_radii(local, k, n, centers, radii, options, outline, lo, span):
     box_c = np.where(have[:, None], (hi_ + lo_) / 2, centers)
     box_r = np.where(have[:, None], (hi_ - lo_) / 2, radii)
     if options.radii == "extent":
-        return box_c, box_r
-    e = (yz - centers[k]) / np.maximum(radii[k], 1e-300)
-    stray = np.abs(np.sqrt((e * e).sum(axis=1)) - 1)
-    resid = np.bincount(k, stray, n) / np.maximum(np.bincount(k, minlength=n), 1)
-    use = have & (resid > options.radii_tol)
+        use = have
+    else:
+        e = (yz - centers[k]) / np.maximum(radii[k], 1e-300)
+        stray = np.abs(np.sqrt((e * e).sum(axis=1)) - 1)
+        resid = np.bincount(k, stray, n) / np.maximum(np.bincount(k, minlength=n), 1)
+        use = have & (resid > options.radii_tol)
     return np.where(use[:, None], box_c, centers), np.where(use[:, None], box_r, radii)
+

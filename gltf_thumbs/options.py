@@ -65,6 +65,7 @@ class DecomposeOptions:
     # on (ratio under tube_thick) are one limb cut across (0 turns it off)
     tube_conc: float = 0.02
     tube_thick: float = 4.0
+    tube_body_thick: float = 0.0  # > 0: also with the body, under this ratio
     # bent parts: split an elongated part (length >= bend_min_elongation x
     # width) where its skeleton strays more than bend_tol x chord from
     # straight (0 turns it off); pieces span at least bend_min_bins bins
@@ -200,7 +201,9 @@ def settings_of(options: Options) -> dict:
 def apply_settings(options: Options, settings: dict | None) -> Options:
     """``options`` with the approximate and geometry knobs of stored ``settings``.
 
-    Knobs this version does not know are ignored; missing ones keep their value.
+    Knobs this version does not know are ignored; missing ones keep their value,
+    except the approximate knobs added after the first release (``BEFORE``):
+    a file whose settings lack them was built the way they were before.
     """
     from dataclasses import fields, replace
 
@@ -215,9 +218,14 @@ def apply_settings(options: Options, settings: dict | None) -> Options:
     return replace(
         options,
         preset=str(settings.get("preset", options.preset)),
-        approximate=merge(options.approximate, settings.get("approximate")),
+        approximate=merge(options.approximate, {**BEFORE, **settings["approximate"]}
+                          if "approximate" in settings else None),  # fmt: skip
         geometry=merge(options.geometry, settings.get("geometry")),
     )
+
+
+# approximate knobs that files written before them were built without
+BEFORE = {"keep": "volume", "split": "worst"}
 
 
 def parse_lods(lods) -> tuple[int, ...]:

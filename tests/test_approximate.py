@@ -135,3 +135,14 @@ def test_best_cut_is_no_worse_than_the_worst_slice():
     errors = {s: approximate(d, 2, ApproximateOptions(split=s)).error for s in ("worst", "best", "gain")}
     assert errors["best"] <= errors["worst"] + 1e-12 and errors["gain"] <= errors["worst"] + 1e-12
     assert errors["best"] < 0.05 * approximate(d, 1).error
+
+
+def test_files_from_before_the_new_rules_regenerate_as_built():
+    """Settings stored before ``keep`` and ``split`` existed rebuild the old way."""
+    from gltf_thumbs.options import Options, apply_settings, settings_of
+
+    old = {"preset": "default", "approximate": {"weights": [1 / 3] * 3, "min_error": 1e-4, "min_slices": 2}}
+    a = apply_settings(Options(), old).approximate
+    assert (a.keep, a.split) == ("volume", "worst")
+    new = apply_settings(Options(), settings_of(Options())).approximate
+    assert new == ApproximateOptions()
