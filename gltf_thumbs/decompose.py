@@ -127,6 +127,16 @@ scores higher IoU, so only rows of one run compare.
       (default)                            0.118  fourleg 0.240  0.823 / 0.903 / 0.921
   ... thick 4, min_part_area 0.006         0.118  fourleg 0.240  0.821 / 0.902 / 0.921
   ... thick 4, area 0.0075, b0 + 0.10      0.120  fourleg 0.240  0.819 / 0.902 / 0.920
+  default + the third pass with the body
+    too, thickness ratio under 1.3 / 1.6
+    / 2 (the horse 382's torso is cut in
+    two; a fish's, a bird's body joined
+    its tail: rejected)                    0.131 / 0.137 / 0.138 (hand 0.28-0.29)  0.817-0.820 / 0.900-0.903 / 0.918-0.921
+  default + the third pass also before
+    the second (rejected)                  0.132  fish 0.276     0.822 / 0.904 / 0.923
+  issue 3's decomposition (no third pass,
+    no refinement, area 0.01), same run    0.121  fourleg 0.241  0.808 / 0.899 / 0.919
+  ... now (defaults)                       0.118  fourleg 0.240  0.823 / 0.903 / 0.921
 
 Sensitivity: at w_thick 0.05 the neighbouring settings score 0.116-0.125
 (700, 1000, 1500 patches: 0.121, 0.124, 0.116); the patch layout moves the

@@ -65,7 +65,6 @@ class DecomposeOptions:
     # on (ratio under tube_thick) are one limb cut across (0 turns it off)
     tube_conc: float = 0.02
     tube_thick: float = 4.0
-    tube_body_thick: float = 0.0  # > 0: also with the body, under this ratio
     # bent parts: split an elongated part (length >= bend_min_elongation x
     # width) where its skeleton strays more than bend_tol x chord from
     # straight (0 turns it off); pieces span at least bend_min_bins bins
@@ -101,7 +100,7 @@ class DescribeOptions:
     # "auto" = the extent where the fit strays (mean |d/r - 1| > radii_tol),
     # a cup's U-shaped cross-sections (describe.py header has the numbers)
     radii: str = "auto"
-    radii_tol: float = 0.05
+    radii_tol: float = 0.1
     seed: int = 0
 
 
