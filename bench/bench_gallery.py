@@ -1,6 +1,7 @@
 """Gallery benchmark: N turnable thumbnails on one page in headless Chromium.
 
     python bench/bench_gallery.py [--sizes 10,50,100] [--repeats 3] [--distinct 20]
+                                  [--variants three,nowebgl] [--reuse] [--quick]
 
 Builds a library of generated models (``--distinct`` different random
 "creatures" of capsules, converted by the pipeline with LODs 7, 20, 50, then
@@ -15,13 +16,16 @@ fresh browser each time) it measures:
 - posters : ms from navigation start until every poster image is decoded
 - turnable: ms until every cell can be turned: its 2D turntable strip is
             decoded or its 3D view drawn (GTGallery.state.turnableMs)
-- issued, answered: at that moment one cell (the middle one) is dragged by
-            60 px with the mouse; issued = when the drag was sent, answered =
-            when the cell's image showed the turned view (page clock, from
-            navigation start; "as" says whether it was the 2D strip or 3D).
-            This is the honest "visible and turnable" time: a busy main
-            thread (WebGL starting) shows here, not in "turnable".
-            The target is < 2000 ms for N = 100.
+- issued, answered, screen: at that moment one cell (the middle one) is
+            dragged by 60 px with the mouse; issued = when the drag was sent
+            (after Playwright's mouse down returned), answered = when the page
+            first painted the turned view into the cell (page clock, from
+            navigation start; "as" says whether that was the 2D strip or 3D),
+            screen = when that paint was on screen (the second animation
+            frame after it: rAF waits for the frame before to be drawn; on
+            SwiftShader one frame of this 1984 x 2900 window takes 150-250 ms
+            idle, more while the page loads). This is the honest "visible and
+            turnable" time. The target is < 2000 ms for N = 100.
 - 3D ms   : ms until every model is parsed and drawn in 3D
             (GTGallery.state.readyMs)
 - turned  : of 10 cells spread over the grid dragged after everything
@@ -39,15 +43,18 @@ fresh browser each time) it measures:
 - pss     : proportional set size of all the browser's processes, MB
             (/proc/PID/smaps_rollup of the processes using our profile dir)
 
-Variants, interleaved in each repeat: the default page for every N (mode
-"worker": three.js and WebGL in a Worker, the main thread free for posters
-and 2D strips), the largest N with ``?mode=blit`` (the same drawing on the
-main thread, the default before), with ``--scissor`` also ``?mode=scissor``
-(one window-sized canvas behind the page), the largest N with ``?posterimg``
-(a separate poster image besides the strip, the default before), and the
-baseline: the largest N with ``?nowebgl`` (posters and 2D strips only, what a
-machine without WebGL shows); the pss ratio is against it. The machine is shared and noisy:
-medians of the repeats are printed, with the load average.
+Variants, interleaved in each repeat (``--variants``, names from VARIANTS or
+any ``?query``): the default page for every N (mode "worker": plain WebGL 2 in
+a Worker, web/glview.js, the main thread free for posters and 2D strips), and
+for the largest N by default ``three`` (``?renderer=three``: the same worker
+with three.js, the default before glview.js) and the baseline ``nowebgl``
+(posters and 2D strips only, what a machine without WebGL shows, always run
+last; the pss ratio is against it); also ``blit`` (three.js on the main
+thread), ``scissor``, ``posterimg``. ``--reuse`` keeps the converted library
+of the last run (the pages are written again from the current code);
+``--quick`` measures only the load (no drag loop, no reload). The machine is
+shared and noisy: medians of the repeats are printed, with the load average
+before and after; compare variants of the same run only.
 """
 
 from __future__ import annotations
@@ -246,11 +253,14 @@ def measure(page_path: Path, n: int, query: str, quick: bool = False) -> dict:
         page.mouse.up()
         page.wait_for_function(f"Math.abs(((GTGallery.cell({probe}).shownAz - {az0}) % 360 + 540) % 360 - 180) > 10",
                                timeout=120000, polling=10)  # fmt: skip
+        page.wait_for_function(
+            f"GTGallery.cell({probe}).log.every((p) => p[3] !== null)", timeout=60000
+        )
         probe_cell = page.evaluate(f"GTGallery.cell({probe})")
         # the first paint that showed the turned view (a later 3D paint may have followed it)
         turned_paints = [p for p in probe_cell["log"] if abs((p[1] - az0) % 360 - 180) < 170]
         if turned_paints:
-            probe_cell["shownMs"], _, probe_cell["shown"] = turned_paints[0]
+            probe_cell["shownMs"], _, probe_cell["shown"], probe_cell["screenMs"] = turned_paints[0]
         page.wait_for_function("document.documentElement.dataset.gtReady === '1'", timeout=120000)
         cpu = cpu_s(profile) - cpu0
         page.wait_for_function("GTGallery.state.postersMs !== null", timeout=60000)
@@ -294,7 +304,8 @@ def measure(page_path: Path, n: int, query: str, quick: bool = False) -> dict:
         out = {
             "posters": st["postersMs"],
             "turnable": st["turnableMs"],
-            "answered": probe_cell["shownMs"],  # the probe drag's turned image on screen
+            "answered": probe_cell["shownMs"],  # the probe drag's turned image painted
+            "screen": probe_cell.get("screenMs") or float("nan"),  # ... and on screen
             "issued": issued,
             "probe_shown": probe_cell["shown"],
             "cpu": cpu,
@@ -365,6 +376,7 @@ def main() -> int:
         "posters",
         "turnable",
         "answered",
+        "screen",
         "issued",
         "ready",
         "warm",
@@ -381,19 +393,19 @@ def main() -> int:
         errs = [e for r in res for e in r["errors"]]
         med = {k: statistics.median(r[k] for r in res) for k in keys}
         med.update(label=label, n=n, webgl="nowebgl" not in query, errors=len(errs),
-                   all_ready=[round(r["answered"]) for r in res],
+                   all_ready=[round(r["screen"]) for r in res],
                    probe=",".join(sorted({r["probe_shown"] for r in res})))  # fmt: skip
         rows.append(med)
         if errs:
             print(f"  errors on {label}: {errs[:3]}")
     base = rows[-1]
     print(f"load average after: {os.getloadavg()[0]:.1f}\n")
-    print(f"{'page':<24}{'posters':>8}{'turnable':>9}{'issued':>7}{'answered':>9}{'runs (answered)':>20}"
+    print(f"{'page':<24}{'posters':>8}{'turnable':>9}{'issued':>7}{'answered':>9}{'screen':>7}{'runs (screen)':>22}"
           f"{'as':>7}{'3D ms':>7}{'warm 3D':>8}{'cpu s':>6}{'drawn':>6}{'visible':>8}{'turned':>7}"
           f"{'drag ms':>8}{'heap MB':>8}{'pss MB':>7}{'pss x':>6}{'errors':>7}")  # fmt: skip
     for r in rows:
-        print(f"{r['label']:<24}{r['posters']:>8.0f}{r['turnable']:>9.0f}{r['issued']:>7.0f}{r['answered']:>9.0f}"
-              f"{str(r['all_ready']):>20}{r['probe']:>7}"
+        print(f"{r['label']:<24}{r['posters']:>8.0f}{r['turnable']:>9.0f}{r['issued']:>7.0f}{r['answered']:>9.0f}{r['screen']:>7.0f}"
+              f"{str(r['all_ready']):>22}{r['probe']:>7}"
               f"{r['ready'] if r['webgl'] else float('nan'):>7.0f}{r['warm'] if r['webgl'] else float('nan'):>8.0f}"
               f"{r['cpu']:>6.2f}{r['drawn'] if r['webgl'] else '-':>6}{r['visible']:>8.0f}"
               f"{r['turned']:>5.0f}/{min(10, r['n'])}{r['drag']:>8.1f}{r['heap']:>8.1f}"
@@ -401,12 +413,12 @@ def main() -> int:
     top = rows[len(sizes) - 1]
     sc = rows[len(sizes)]  # the first variant
     print(f"\n{big} thumbnails (default page): posters in {top['posters']:.0f} ms, all turnable in {top['turnable']:.0f} ms, "
-          f"a drag issued at {top['issued']:.0f} ms answered at {top['answered']:.0f} ms (target < 2000 ms), "
+          f"a drag issued at {top['issued']:.0f} ms answered at {top['answered']:.0f} ms, on screen at {top['screen']:.0f} ms (target < 2000 ms), "
           f"all in 3D in {top['ready']:.0f} ms (medians of {args.repeats}), "
           f"{top['warm']:.0f} ms reloaded in a running browser, browser CPU {top['cpu']:.2f} s, {top['drawn']:.0f} drawn in 3D, "
           f"{top['visible']:.0f} on screen, {top['turned']:.0f}/10 turned by mouse drags; "
           f"memory {top['pss']:.0f} MB PSS vs {base['pss']:.0f} MB posters only; "
-          f"{sc['label']} / default: answered ratio {sc['answered'] / top['answered']:.2f}, "
+          f"{sc['label']} / default: answered ratio {sc['answered'] / top['answered']:.2f}, on screen {sc['screen'] / top['screen']:.2f}, "
           f"3D ratio {sc['ready'] / top['ready']:.2f}, PSS ratio {sc['pss'] / top['pss']:.2f}")  # fmt: skip
     return 0
 

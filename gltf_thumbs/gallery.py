@@ -44,10 +44,12 @@ The page shows frame k as the view of azimuth ``azimuth + 360 k / frames``,
 the 3D view's convention, so the 3D view takes over at the same angle.
 
 Output: ``OUT.html`` plus ``OUT_files/`` (``web/`` = three.js bundle, its
-licence and our scripts, copied from the package, and ``worker-src.js``, the
-same three.js + view.js + worker.js as one JavaScript string, from which the
-page starts its drawing Worker through a blob URL, since a file:// page cannot
-start a worker from a file; ``sprites/``; ``models/ID.js`` = each
+licence and our scripts, copied from the package, and ``worker-src.js``,
+view.js + glview.js + worker.js as one JavaScript string (40 KB), from which
+the page starts its drawing Worker through a blob URL, since a file:// page
+cannot start a worker from a file; ``worker-three-src.js`` the same with
+three.js instead of glview.js (650 KB, ``?renderer=three``);
+``sprites/``; ``models/ID.js`` = each
 glb as base64 in a classic script, because Chromium refuses fetch, XHR and
 ES modules from file:// but not ``<script src>``). Base64 costs a third more
 bytes than the glb (about 45 KB a model); it was chosen over one big inline

@@ -20,19 +20,42 @@
  *   for the times and memory of both; "blit" was kept (header of gallery.py).
  * - "worker" (default where OffscreenCanvas and Worker exist): the "blit"
  *   drawing, moved into a dedicated Worker (web/worker.js; started from a
- *   blob URL of web/worker-src.js, a string of three.js + view.js +
- *   worker.js, because a file:// page cannot start a worker from a file).
+ *   blob URL of web/worker-src.js, a string of view.js + glview.js +
+ *   worker.js, because a file:// page cannot start a worker from a file,
+ *   nor can that worker importScripts one: tried, NetworkError).
  *   Each cell's 3D canvas is handed to the worker (transferControlToOffscreen)
  *   and sits on top of the poster and the 2D strip, empty until its first
- *   frame. Starting WebGL on SwiftShader blocks its thread for seconds; in
- *   the worker that thread is not the page's, which meanwhile shows the
- *   posters and turns the 2D strips. The models' scripts load once the strips
- *   are decoded (the worker is still starting WebGL then) and their base64 is
- *   posted to the worker, which parses it. In this mode the page itself does
- *   not load three.js; ?mode=blit and ?mode=scissor load it on the page.
+ *   frame. Starting WebGL on SwiftShader blocks its thread for a second or
+ *   more; in the worker that thread is not the page's, which meanwhile shows
+ *   the posters and turns the 2D strips. The models' scripts load once the
+ *   strips are decoded and their base64 is posted to the worker, which
+ *   parses it. In this mode the page itself does not load three.js;
+ *   ?mode=blit and ?mode=scissor load it on the page.
+ *   The worker draws with plain WebGL 2 (web/glview.js: our glb layout and
+ *   three.js' MeshStandardMaterial look, checked pixel by pixel against
+ *   three.js by tests/test_gallery.py) instead of three.js (?renderer=three:
+ *   web/worker-three-src.js, 650 KB): see the header of gallery.py for the
+ *   bench. What a trace of the page showed (bench/profile_gallery.py, 100
+ *   models in a 1984 x 2900 window): the page's main thread is mostly idle
+ *   once the cells are built; the bottleneck is the GPU process, which on
+ *   SwiftShader spends 150-250 ms compositing each frame of so large a
+ *   window (SkiaOutputSurfaceImplOnGpu::SwapBuffers; 50 ms for an empty page,
+ *   +~90 ms for the 100 cell canvases) and up to 1 s while images upload and
+ *   WebGL starts, and input events wait for frames. So: fewer round trips to
+ *   it (glview's one small program, no parameter queries), and the canvases
+ *   made after reading every cell's size once (reading sizes between canvas
+ *   insertions forced a layout per cell: 250 ms). Tried and not kept: the
+ *   worker reading its pixels back (readPixels) for software canvases on the
+ *   page (idle frames 133-183 ms instead of 233 ms, but each readPixels
+ *   waits for the busy GPU process, 190 ms a cell: 3D after 23 s; with one
+ *   readPixels per 24 cells the GPU process used twice the CPU, 3.1-3.4 s
+ *   against 1.3-1.9 s); starting the worker after the strips (?late: drag
+ *   on screen 7% sooner in one run, 3D 28% later); GPU 2D canvases for the
+ *   2D strip (?c2d=gpu: no faster, more CPU and memory).
  * - Geometry arrives as one classic script per model (models/ID.js calling
  *   GTGallery.data(id, base64)): from file:// Chromium blocks fetch/XHR and
- *   ES modules, but not <script src>. Loaded a few at a time, in page order.
+ *   ES modules, but not <script src>. Loaded a few at a time, in page order
+ *   (cells the user touched first).
  * - The 2D poster (an <img>) covers the cell until its first 3D frame has
  *   been drawn, and stays when WebGL is missing or a model fails to load.
  * - Turnable before WebGL is up: each model has a 2D turntable strip (the
@@ -44,7 +67,10 @@
  *   azimuth only (the frames have one elevation). When the 3D view takes
  *   over it starts at the azimuth of the frame on screen, so it does not jump.
  *   The strip shows the default LOD whatever LOD is picked; the pick applies
- *   when the 3D view is there.
+ *   when the 3D view is there, and until then the cell says so in a line over
+ *   its image ("lod7: loading 3D…", or without WebGL "3D off: the image
+ *   shows lod50"). A drag or a LOD pick on a cell without its 3D view moves
+ *   that model to the front of the loading queue (hurry).
  * - One image per model: the poster shown is the strip's frame at the poster's
  *   azimuth (the strip <img> in a cropping wrapper), and that same decoded
  *   image is the 2D turntable. Measured (bench_gallery, 100 models, same run,
@@ -285,7 +311,13 @@
 
   function painted(c, az, kind) {
     c.paints++; c.shownAz = az; c.shownMs = performance.now() - t0;
-    if (c.log.length < 64) c.log.push([c.shownMs, az, kind]); // what the bench reads: [ms, azimuth, "2d"|"3d"]
+    if (c.log.length >= 64) return;
+    // what the bench reads: [ms painted, azimuth, "2d"|"3d", ms on screen]; "on screen" = the
+    // second animation frame after the paint: rAF waits while the previous frame is still being
+    // drawn, so by then the frame holding this paint has been handed to the display
+    const entry = [c.shownMs, az, kind, null];
+    c.log.push(entry);
+    requestAnimationFrame(() => requestAnimationFrame(() => { entry[3] = performance.now() - t0; }));
   }
 
   function turnable(c) {
