@@ -75,12 +75,15 @@ existed regenerate with volume / worst (options.apply_settings).
 
 Whole change against the previous defaults, in one run of
 ``bench/_quality_ab.py --base describe.radii=fit,approximate.keep=volume,
-approximate.split=worst``: IoU 0.794 -> 0.819 / 0.891 -> 0.902 / 0.908 ->
-0.920, Chamfer 0.0134 -> 0.0118 / 0.0081 -> 0.0075 / 0.0078 -> 0.0068,
-worst part 0.0363 -> 0.0347 / 0.0082 -> 0.0092 / 0.0071 -> 0.0080, parts
-kept 0.84 / 0.97 -> 0.96 / 0.97 -> 0.96. Against one plain cylinder per kept
-part (bench_quality's "cylinders"), worst-part distance is beaten on 84% ->
-89% of the models at LOD 7 and on all at 20 and 50; IoU on 97% / 100% / 100%.
+approximate.split=worst`` with decompose at 048d781: IoU 0.795 -> 0.823 /
+0.891 -> 0.903 / 0.908 -> 0.921 (B better on 89 / 87 / 68% of the models),
+Chamfer 0.0135 -> 0.0117 / 0.0081 -> 0.0074 / 0.0078 -> 0.0067, worst part
+0.0364 -> 0.0365 / 0.0081 -> 0.0089 / 0.0070 -> 0.0077, parts kept 0.84 ->
+0.83 / 0.97 -> 0.96 / 0.97 -> 0.96. Against one plain cylinder per kept
+part (bench_quality's "cylinders", same kept parts), worst-part distance is
+beaten at LOD 7 on 79% -> 84% of the models (89% on the decompose before
+55b8755: near ties, single models flip), on all at 20 and 50; IoU on 97% /
+100% / 100%.
 Slower (timeit, best of 5, Princeton 1 / 121 / 21 with 14 / 20 / 2 parts):
 LOD 7 1.2 / 1.3 / 2.1 ms -> 51 / 34 / 11 ms (the masks, built only when the
 parts outnumber the budget), LOD 50 12 / 11 / 14 ms -> 29 / 28 / 32 ms (all

@@ -53,8 +53,24 @@ bench/_quality_ab.py, A and B in one run; "ceiling" = every slice a ring):
   extent from samples, best axis on fit        0.776 0.890 0.913 0.919
   extent, samples + vertices, axis on fit      0.788 0.894 0.913 0.917
   extent, samples + vertices, axis on extent   0.791 0.897 0.917 0.921
-  auto (tol 0.05), axis on auto (kept)         0.792 0.898 0.918 0.922
+  auto (tol 0.05), axis on auto               0.792 0.898 0.918 0.922
   auto, tol 0.03 / 0.07 (with keep, gain)      0.795 / 0.806 at 7, within 0.002 at 20, 50
+  =========================================== ===== ===== ===== =======
+
+Tolerance, again after decompose's tube merging (55b8755; with keep,
+gain; cached decompositions), LOD 7 / 20 / 50 and worst human segment:
+
+  =========================================== ====== ====== ====== =============
+  radii_tol                                    7      20     50     worst 20 / 50
+  =========================================== ====== ====== ====== =============
+  fit (no extents)                             0.8094 0.8976 0.9137
+  0.04                                         0.8233 0.9024 0.9204
+  0.05 (kept)                                  0.8231 0.9027 0.9206 0.0089 0.0077
+  0.07                                         0.8221 0.9037 0.9218
+  0.085                                        0.8222 0.9037 0.9220
+  0.1                                          0.8219 0.9044 0.9223 0.0084 0.0071
+  0.15                                         0.8176 0.9009 0.9190
+  0.2                                          0.8167 0.8993 0.9163
   support-function fit (8 directions)          0.776 0.892 0.916 0.921
   =========================================== ===== ===== ===== =======
 
@@ -65,8 +81,16 @@ the slice's widths in 8 directions) is ruined by thin flat slices (tables
 141/142: 0.909 -> 0.847). Twice the samples (12000) or other slice counts
 (200, 480): within 0.002, or worse at LOD 50 (200: 0.915). Boxy parts (321,
 322: 0.84) stay the worst: an ellipse misses a box's corners either way.
-Costs: the worst human segment's distance at LOD 20 / 50 grew 0.0085 ->
-0.0090 / 0.0071 -> 0.0079 (extents inscribe boxes: 362's square plinth).
+At 0.05 the worst human segment's distance at LOD 20 / 50 grows (0.0081 ->
+0.0089 / 0.0070 -> 0.0077 in bench/_quality_ab.py: extents inscribe boxes,
+362's square plinth); 0.1 leaves boxes to the fit and keeps it (0.0081 ->
+0.0084, 0.0070 -> 0.0071) for +0.002 IoU at LOD 20 / 50, but loses 0.001 at
+LOD 7 and the worst-part win over one cylinder per part there (84% -> 79% of
+the models), and its quadruped LOD 50 golden fails test_egl_render_passes by
+one 3x3 block on a 3 px sliver of body between two legs (EGL's MSAA against
+OSMesa's supersampling moves both edges of the sliver): 0.05 stays. Rounder end slices (the tip's radius extrapolated
+from the next two slices, or at most the next slice's): 0.806 / 0.900 /
+0.920 and 0.808 / 0.899 / 0.919 against 0.808 / 0.899 / 0.919: no change.
 Rejected too, with keep="silhouette" and split="gain" (0.808 / 0.899 /
 0.920): growing a strayed slice's ellipse to its points' convex-hull area
 (a box's corners back): 0.805 / 0.896 / 0.915; all radii x0.95 or x1.05

@@ -100,7 +100,7 @@ class DescribeOptions:
     # "auto" = the extent where the fit strays (mean |d/r - 1| > radii_tol),
     # a cup's U-shaped cross-sections (describe.py header has the numbers)
     radii: str = "auto"
-    radii_tol: float = 0.1
+    radii_tol: float = 0.05
     seed: int = 0
 
 
