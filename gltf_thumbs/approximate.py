@@ -178,11 +178,15 @@ def _keep_parts(volumes: np.ndarray, budget: int) -> list[int]:
 
 # view directions of the silhouettes that choose the parts to keep: the 3 axes
 # and the 4 cube diagonals (a view and its opposite have mirrored masks)
-VIEWS = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [1, 1, -1], [1, -1, 1], [-1, 1, 1]], float)
+VIEWS = np.array(
+    [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [1, 1, -1], [1, -1, 1], [-1, 1, 1]], float
+)
 VIEWS /= np.linalg.norm(VIEWS, axis=1, keepdims=True)
 
 
-def _keep_by_silhouette(descriptor: PartsDescriptor, budget: int, res: int, keep_min: float = 0.0) -> list[int]:
+def _keep_by_silhouette(
+    descriptor: PartsDescriptor, budget: int, res: int, keep_min: float = 0.0
+) -> list[int]:
     """The main body, then greedily the part that adds the most silhouette.
 
     Each part's footprint is the union of its slices' ellipses projected
@@ -295,7 +299,9 @@ def slice_errors(
     the per-slice error times the slice's thickness dx/D; E is its sum.
     """
     c_hat, r_hat = interpolate(part, first, last)
-    per_slice = _errors(part.centers[first : last + 1], part.radii[first : last + 1], c_hat, r_hat, diag, weights)
+    per_slice = _errors(
+        part.centers[first : last + 1], part.radii[first : last + 1], c_hat, r_hat, diag, weights
+    )
     return per_slice * (part.dx / diag), per_slice
 
 

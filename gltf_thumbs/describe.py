@@ -190,9 +190,7 @@ def best_axis(
     return frames[best] if scores[best] < options.axis_gain * scores[0] else frames[0]
 
 
-def sample_surface(
-    triangles: np.ndarray, areas: np.ndarray, count: int, seed: int
-) -> np.ndarray:
+def sample_surface(triangles: np.ndarray, areas: np.ndarray, count: int, seed: int) -> np.ndarray:
     """(count, 3) points uniform by area on ``triangles`` (k, 3, 3)."""
     rng = np.random.default_rng(seed)
     cdf = np.cumsum(areas)
@@ -225,7 +223,9 @@ def pca_frame(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return axes, center
 
 
-def _slice_counts(lengths: np.ndarray, n_samples: np.ndarray, options: DescribeOptions) -> np.ndarray:
+def _slice_counts(
+    lengths: np.ndarray, n_samples: np.ndarray, options: DescribeOptions
+) -> np.ndarray:
     share = lengths / max(lengths.sum(), 1e-300)
     counts = np.round(options.n_slices * share)
     by_samples = n_samples // max(options.min_samples_per_slice, 1)
@@ -251,7 +251,9 @@ def measure_slices(
     k = np.clip(((local[:, 0] - lo) / span * n).astype(int), 0, n - 1)
     count = np.bincount(k, minlength=n)
     yz = local[:, 1:]
-    centers = np.stack([np.bincount(k, yz[:, j], n) for j in range(2)], 1) / np.maximum(count, 1)[:, None]
+    centers = (
+        np.stack([np.bincount(k, yz[:, j], n) for j in range(2)], 1) / np.maximum(count, 1)[:, None]
+    )
     d = yz - centers[k]  # about the slice mean, for conditioning
     # per slice least squares of  A dy^2 + B dz^2 + C dy + D dz = 1
     feats = np.stack([d[:, 0] ** 2, d[:, 1] ** 2, d[:, 0], d[:, 1]], 1)
@@ -273,8 +275,11 @@ def measure_slices(
     off = np.stack([-c_ / (2 * a_s), -d_ / (2 * b_s)], 1)  # centre offset from the mean
     rhs_c = 1 + a_s * off[:, 0] ** 2 + b_s * off[:, 1] ** 2
     fit = np.sqrt(np.stack([rhs_c / a_s, rhs_c / b_s], 1))
-    rms = np.sqrt(2.0 * np.stack([np.bincount(k, d[:, j] ** 2, n) for j in range(2)], 1)
-                  / np.maximum(count, 1)[:, None])
+    rms = np.sqrt(
+        2.0
+        * np.stack([np.bincount(k, d[:, j] ** 2, n) for j in range(2)], 1)
+        / np.maximum(count, 1)[:, None]
+    )
     # a wild fit (a partial arc, a cross-section far from an ellipse) falls
     # back to the slice mean and the RMS radii, exact for a circle
     wild = ~good | (fit > 3 * rms + 1e-12).any(axis=1) | (np.abs(off) > rms).any(axis=1)
@@ -339,4 +344,3 @@ def _extent_radii(local, k, n, centers, radii, options, outline, lo, span):
         resid = np.bincount(k, stray, n) / np.maximum(np.bincount(k, minlength=n), 1)
         use = have & (resid > options.radii_tol)
     return np.where(use[:, None], box_c, centers), np.where(use[:, None], box_r, radii)
-

@@ -76,13 +76,31 @@ def test_straight_cylinder_has_no_error():
     from gltf_thumbs.types import Part
 
     n = 20
-    part = Part(np.eye(3), np.zeros(3), 0.0, 1.0, np.zeros((n, 2)), np.tile([2.0, 1.0], (n, 1)),
-                np.zeros(n, bool), 1.0, 100)
+    part = Part(
+        np.eye(3),
+        np.zeros(3),
+        0.0,
+        1.0,
+        np.zeros((n, 2)),
+        np.tile([2.0, 1.0], (n, 1)),
+        np.zeros(n, bool),
+        1.0,
+        100,
+    )
     contrib, per = slice_errors(part, 0, n - 1, 10.0, np.ones(3) / 3)
     assert np.allclose(per, 0)
     # a bend in the skeleton shows up as location error in the middle
-    part2 = Part(np.eye(3), np.zeros(3), 0.0, 1.0, np.column_stack([np.sin(np.linspace(0, np.pi, n)), np.zeros(n)]),
-                 np.tile([2.0, 1.0], (n, 1)), np.zeros(n, bool), 1.0, 100)
+    part2 = Part(
+        np.eye(3),
+        np.zeros(3),
+        0.0,
+        1.0,
+        np.column_stack([np.sin(np.linspace(0, np.pi, n)), np.zeros(n)]),
+        np.tile([2.0, 1.0], (n, 1)),
+        np.zeros(n, bool),
+        1.0,
+        100,
+    )
     _, per2 = slice_errors(part2, 0, n - 1, 10.0, np.array([0, 1.0, 0]))
     assert np.argmax(per2) in (9, 10)
 
@@ -132,7 +150,9 @@ def test_best_cut_is_no_worse_than_the_worst_slice():
     r = np.where(x < 0.6, 1 + 2 * x, 2.2)
     part = tube(0, 10, 1.0, n=n, radii=np.column_stack([r, r]))
     d = PartsDescriptor((part,), np.array([[0.0, -3, -3], [10, 3, 3]]), 0)
-    errors = {s: approximate(d, 2, ApproximateOptions(split=s)).error for s in ("worst", "best", "gain")}
+    errors = {
+        s: approximate(d, 2, ApproximateOptions(split=s)).error for s in ("worst", "best", "gain")
+    }
     assert errors["best"] <= errors["worst"] + 1e-12 and errors["gain"] <= errors["worst"] + 1e-12
     assert errors["best"] < 0.05 * approximate(d, 1).error
 
@@ -141,7 +161,10 @@ def test_files_from_before_the_new_rules_regenerate_as_built():
     """Settings stored before ``keep`` and ``split`` existed rebuild the old way."""
     from gltf_thumbs.options import Options, apply_settings, settings_of
 
-    old = {"preset": "default", "approximate": {"weights": [1 / 3] * 3, "min_error": 1e-4, "min_slices": 2}}
+    old = {
+        "preset": "default",
+        "approximate": {"weights": [1 / 3] * 3, "min_error": 1e-4, "min_slices": 2},
+    }
     a = apply_settings(Options(), old).approximate
     assert (a.keep, a.split) == ("volume", "worst")
     new = apply_settings(Options(), settings_of(Options())).approximate
