@@ -70,7 +70,10 @@ bench/_quality_ab.py with the decompose of the day, A and B in one run):
   kept, weights (0.1, 0.8, 0.1)                  0.8012 0.8977 0.9187
   kept, min_error 0 (the budgets are used anyway) 0.8083 0.8991 0.9196
   ============================================= ====== ====== ======
-The paper's equal weights stay. Files written before ``keep`` and ``split``
+Greedy knot insertion on the drawn tube instead (each cut where it lowers
+most the E of geometry's least-squares tube through all the part's cuts):
+Princeton 1, 2, 21, 121, 141, 322: 0.8230 / 0.8842 / 0.9057 against 0.8226 /
+0.8844 / 0.9059, 5x slower; not kept. The paper's equal weights stay. Files written before ``keep`` and ``split``
 existed regenerate with volume / worst (options.apply_settings).
 
 Whole change against the previous defaults, in one run of

@@ -95,6 +95,9 @@ Rejected too, with keep="silhouette" and split="gain" (0.808 / 0.899 /
 0.920): growing a strayed slice's ellipse to its points' convex-hull area
 (a box's corners back): 0.805 / 0.896 / 0.915; all radii x0.95 or x1.05
 (is there a bias?): 0.798 / 0.892 / 0.911 and 0.800 / 0.882 / 0.897, no.
+Per slice, the fit or the box, whichever reaches nearer the points' reach in
+8 directions (after 55b8755, against 0.8231 / 0.9027 / 0.9206): 0.8234 /
+0.9030 / 0.9207, no gain for 8 projections a slice.
 Known: a table top (141) whose part holds the legs' tops has slices made
 wide and thick by the stubs; more cylinders follow them (LOD 7 0.939, LOD 50
 0.909) - a decomposition matter as much as a slicing one.
