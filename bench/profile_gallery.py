@@ -111,11 +111,13 @@ def analyse(events: list[dict], window_ms: float = 250.0) -> None:
             continue
         evs = [e for e in events if e.get("pid") == pid and e.get("tid") == tid and e.get("ph") == "X"
                and "dur" in e and e["ts"] >= t0]  # fmt: skip
-        top = [
-            e
-            for e in evs
-            if e["name"] in ("RunTask", "ThreadControllerImpl::RunTask", "ThreadPool_RunTask")
-        ]
+        # outermost tasks only (RunTask and ThreadControllerImpl::RunTask nest: one task)
+        top, end_prev = [], -1.0
+        for e in sorted(evs, key=lambda e: (e["ts"], -e["dur"])):
+            if e["name"] in ("RunTask", "ThreadControllerImpl::RunTask", "ThreadPool_RunTask"):
+                if e["ts"] >= end_prev:
+                    top.append(e)
+                    end_prev = e["ts"] + e["dur"]
         if not top:
             continue
         print(f"\n== {tname} (pid {pid} tid {tid}): {len(top)} tasks, "

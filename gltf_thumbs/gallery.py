@@ -98,6 +98,34 @@ strip-poster vs separate poster image: load 2.3 -> 3.0: turnable 1.35 vs
 2.12 vs 2.27 s, answered 2.64 vs 2.65 s, 3D 3.0 vs 3.5 s. Starting the worker
 after the posters were decoded: answered 2.58 s, 3D 3.43 s (slower; not kept).
 The 2 s target with WebGL is still not met (answered 2.3-2.6 s).
+Then the worker's three.js was replaced by web/glview.js: plain WebGL 2, a
+reader of our glbs through generic accessors (strips, KHR_mesh_quantization,
+the shared vertex accessors glb.py now writes) and three.js' shading, checked
+against three.js pixel by pixel (tests/test_gallery.py: worst IoU 0.983,
+mean 0.8 / 255); worker-src.js is 40 KB instead of 650 KB (``?renderer=three``
+keeps three.js). ``bench/bench_gallery.py --sizes 10,100 --repeats 3`` (load
+6.2 -> 4.7; "screen" = the probe drag's turned image on screen, the second
+animation frame after its paint), 100 models, glview vs three.js worker vs
+no WebGL: turnable 1.88 / 2.18 / 1.60 s, drag on screen 2.57 / 2.88 / 2.46 s
+(runs 2.1-4.0 s), all in 3D 2.84 / 4.04 s, reloaded 2.65 / 2.35 s, drag
+during use 174 / 303 / 170 ms, browser CPU 5.4 / 6.1 / 3.9 s, PSS 829 / 834
+/ 669 MB; 10 models: on screen 0.82 s, 3D 1.11 s. The same command on 100
+only (load 2.9 -> 5.6): on screen 4.11 / 4.15 / 3.05 s, 3D 4.43 / 4.20 s,
+reloaded 2.23 / 2.95 s, CPU 5.3 / 5.5 / 3.3 s, PSS 714 / 768 / 738 MB.
+``--sizes 100 --repeats 5 --quick`` (load 3.1 -> 6.7): on screen 4.30 /
+4.13 / 3.77 s, 3D 4.09 / 4.53 s, CPU 5.9 / 6.3 / 4.2 s, PSS 790 / 787 MB.
+So: 3D sooner in two runs of three (by 10-30%), less browser CPU in all
+three (3-11%), drags on screen no sooner or later beyond the noise;
+the 2 s target is not met on this machine while others' benchmarks load it
+(load 3-7): the page without WebGL, a floor for any page, answers at 2.5-3 s
+itself. Why (bench/profile_gallery.py, CDP traces): on SwiftShader the GPU
+process composites every frame of the 1984 x 2900 window the bench needs
+(150-250 ms idle, up to 1 s while 100 strips upload and WebGL starts:
+SkiaOutputSurfaceImplOnGpu::SwapBuffers), input waits for frames, and the
+page's main thread is mostly idle after the cells are built. Tried and
+measured, not kept (gallery.js' header): the worker reading its pixels back
+into software canvases, the worker started after the strips, GPU 2D canvases,
+a separate 128 px poster image, 10 models per data script.
 
 Escaping: the manifest is JSON inside ``<script type="application/json">``
 with ``<``, ``>`` and ``&`` written as \\u escapes (so a name cannot close the

@@ -7,7 +7,10 @@
 # bundled into one classic script that sets `window.GT3` (only the classes the
 # page uses, tree-shaken and minified). The output is committed (the package
 # works without Node); tests/test_viewers.py checks that it is exactly what
-# this script makes from the pinned versions. Usage: scripts/vendor_three.sh [OUT]
+# this script makes from the pinned versions. The gallery's default drawing
+# worker no longer loads it (web/glview.js, plain WebGL 2); the gallery's
+# ?mode=blit, ?mode=scissor and ?renderer=three pages and the viewer tests do.
+# Usage: scripts/vendor_three.sh [OUT]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-gltf_thumbs/web/vendor/three.bundle.js}

@@ -51,7 +51,11 @@
  *   readPixels per 24 cells the GPU process used twice the CPU, 3.1-3.4 s
  *   against 1.3-1.9 s); starting the worker after the strips (?late: drag
  *   on screen 7% sooner in one run, 3D 28% later); GPU 2D canvases for the
- *   2D strip (?c2d=gpu: no faster, more CPU and memory).
+ *   2D strip (?c2d=gpu: no faster, more CPU and memory); a separate 128 px
+ *   poster WebP per model with the strip decoded off screen (less image
+ *   upload; with WebGL on screen 3.6 vs 4.6 s in one run, without WebGL
+ *   4.4 vs 3.4 s: noise, one more decode per model); 10 models per data
+ *   script instead of one (the page's main thread no less busy in traces).
  * - Geometry arrives as one classic script per model (models/ID.js calling
  *   GTGallery.data(id, base64)): from file:// Chromium blocks fetch/XHR and
  *   ES modules, but not <script src>. Loaded a few at a time, in page order
