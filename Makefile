@@ -70,5 +70,9 @@ bench-gallery: setup ## time 10/50/100 turnable thumbnails on one gallery page i
 vendor-three: setup ## rebuild gltf_thumbs/web/vendor/three.bundle.js from the pinned npm three
 	bash scripts/vendor_three.sh
 
+.PHONY: profile-gallery
+profile-gallery: setup ## where the 100-model bench gallery's load time goes (CDP trace tables; run bench-gallery first)
+	$(PY) bench/profile_gallery.py --drag
+
 clean: ## remove outputs (keeps the venv)
 	rm -rf out tests/_failures bench/_out
