@@ -110,6 +110,14 @@ def approximate(
     """The thumbnail descriptor of at most ``budget`` d-cylinders."""
     if not isinstance(budget, (int, np.integer)) or budget < 1:
         raise InputError("--lods", f"a budget must be a positive integer, got {budget!r}")
+    for name, value, allowed in (
+        ("keep", options.keep, KEEP_RULES),
+        ("split", options.split, SPLIT_RULES),
+    ):
+        if value not in allowed:  # settings read back from a glb can hold anything
+            raise InputError(
+                f"approximate.{name}", f"unknown rule {value!r} (choose from {', '.join(allowed)})"
+            )
     parts = descriptor.parts
     diag = max(descriptor.diagonal, 1e-300)
     weights = np.asarray(options.weights, dtype=np.float64)
@@ -187,6 +195,10 @@ VIEWS = np.array(
 VIEWS /= np.linalg.norm(VIEWS, axis=1, keepdims=True)
 
 
+KEEP_RULES = ("volume", "silhouette")
+SPLIT_RULES = ("worst", "best", "gain")
+
+
 def _keep_by_silhouette(
     descriptor: PartsDescriptor, budget: int, res: int, keep_min: float = 0.0
 ) -> list[int]:
@@ -198,7 +210,7 @@ def _keep_by_silhouette(
     views. A part hidden in the body's silhouette adds nothing however big
     it is. Ties go to the lower part index.
     """
-    masks = part_masks(descriptor, res)
+    masks = part_masks(descriptor, max(int(res), 8))
     covered = masks[0].copy()
     kept = [0]
     left = list(range(1, len(masks)))

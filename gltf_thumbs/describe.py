@@ -107,8 +107,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import InputError
 from .options import DescribeOptions
 from .types import Decomposition, Mesh, Part, PartsDescriptor
+
+RADII_RULES = ("fit", "extent", "auto")
 
 
 def describe(
@@ -117,6 +120,11 @@ def describe(
     """Measure every part of ``mesh`` as labelled by ``decomposition``."""
     tri = mesh.vertices[mesh.faces]  # (m, 3, 3)
     face_area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    if options.radii not in RADII_RULES:
+        raise InputError(
+            "describe.radii",
+            f"unknown rule {options.radii!r} (choose from {', '.join(RADII_RULES)})",
+        )
     labels = decomposition.face_labels
     part_area = np.bincount(labels, weights=face_area, minlength=decomposition.n_parts)
     total_area = max(part_area.sum(), 1e-300)

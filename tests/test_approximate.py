@@ -169,3 +169,9 @@ def test_files_from_before_the_new_rules_regenerate_as_built():
     assert (a.keep, a.split) == ("volume", "worst")
     new = apply_settings(Options(), settings_of(Options())).approximate
     assert new == ApproximateOptions()
+
+
+@pytest.mark.parametrize("bad", [{"keep": "size"}, {"split": "middle"}])
+def test_unknown_rules_are_input_errors(figure_descriptor, bad):
+    with pytest.raises(InputError, match="unknown rule"):
+        approximate(figure_descriptor, 7, ApproximateOptions(**bad))

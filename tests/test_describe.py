@@ -105,3 +105,11 @@ def test_extent_counts_the_vertices():
     np.testing.assert_allclose(r, [[1.0, 0.5], [1.0, 0.5]], atol=1e-9)
     _, r0, _ = measure_slices(pts, 0, 4, 2, DescribeOptions(radii="extent"))
     assert (r0[:, 0] < 0.81).all()
+
+
+def test_unknown_radii_rule_is_an_input_error():
+    from gltf_thumbs.errors import InputError
+
+    v, f = elliptic_cylinder(1.0, 1.0, 4.0)
+    with pytest.raises(InputError, match="unknown rule"):
+        describe(Mesh(v, f), one_part(v, f), DescribeOptions(radii="box"))
