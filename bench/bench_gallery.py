@@ -102,16 +102,28 @@ def creature(seed: int):
     return trimesh.util.concatenate(parts)
 
 
-def build_library(distinct: int, sizes: list[int], reuse: bool = False) -> dict[int, Path]:
+FIT_CELL = 115  # --cell of the compact page for realistic windows: 15 x 7 cells in 1920 x 1080
+
+
+def write_pages(d: Path) -> None:
+    """The bench's two pages of one library: index.html (--cell 150, the 'tall' window) and
+    fit.html (--compact --cell FIT_CELL, for realistic windows such as 1920x1080)."""
     from gltf_thumbs.gallery import GalleryOptions, build_gallery
+
+    for name in ("index", "fit"):
+        shutil.rmtree(d / f"{name}_files", ignore_errors=True)
+    build_gallery(d, d / "index.html", GalleryOptions(cell=150))
+    build_gallery(d, d / "fit.html", GalleryOptions(cell=FIT_CELL, compact=True))
+
+
+def build_library(distinct: int, sizes: list[int], reuse: bool = False) -> dict[int, Path]:
     from gltf_thumbs.pipeline import convert
 
     src = OUT / "src"
     if reuse and all((OUT / f"n{n}" / "m000.glb").is_file() for n in sizes):
         pages = {}
-        for n in sizes:  # the same models; the page and its scripts written again from this code
-            shutil.rmtree(OUT / f"n{n}" / "index_files", ignore_errors=True)
-            build_gallery(OUT / f"n{n}", OUT / f"n{n}" / "index.html", GalleryOptions(cell=150))
+        for n in sizes:  # the same models; the pages and their scripts written again from this code
+            write_pages(OUT / f"n{n}")
             pages[n] = OUT / f"n{n}" / "index.html"
         print(f"library: reused {OUT} (--reuse), galleries written again")
         return pages
@@ -146,8 +158,8 @@ def build_library(distinct: int, sizes: list[int], reuse: bool = False) -> dict[
             shutil.copyfile(src / f"c{k:02d}.glb", d / f"m{i:03d}.glb")
             shutil.copytree(src / f"c{k:02d}.render", d / f"m{i:03d}.render")
         t = time.perf_counter()
-        build_gallery(d, d / "index.html", GalleryOptions(cell=150))
-        print(f"gallery of {n}: written in {time.perf_counter() - t:.2f} s "
+        write_pages(d)
+        print(f"galleries of {n}: written in {time.perf_counter() - t:.2f} s "
               f"({sum(f.stat().st_size for f in d.rglob('*') if f.is_file()) / 1e6:.1f} MB with glbs)")  # fmt: skip
     return pages | {n: OUT / f"n{n}" / "index.html" for n in sizes}
 
@@ -217,8 +229,12 @@ def shot(handle) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(handle.screenshot())).convert("RGB")).astype(np.int16)
 
 
-def viewport_for(page_path: Path, n: int) -> tuple[int, int]:
-    """A window tall enough to show every cell: the page's height, measured once."""
+def viewport_for(page_path: Path, n: int, window: str) -> tuple[int, int]:
+    """``window`` "tall": 1984 px wide and as tall as the page (every cell on screen, the
+    page's height measured once); else "WxH" as given (the compact page, fit.html)."""
+    if window != "tall":
+        w, h = window.lower().split("x")
+        return int(w), int(h)
     if n not in VIEWPORTS:
         with chromium.launch(viewport=(WIDTH, 800)) as (ctx, _):
             page = ctx.new_page()
@@ -228,8 +244,13 @@ def viewport_for(page_path: Path, n: int) -> tuple[int, int]:
     return VIEWPORTS[n]
 
 
-def measure(page_path: Path, n: int, query: str, quick: bool = False) -> dict:
-    vp = viewport_for(page_path, n)
+def page_for(index: Path, window: str) -> Path:
+    return index if window == "tall" else index.with_name("fit.html")
+
+
+def measure(index: Path, n: int, query: str, quick: bool = False, window: str = "tall") -> dict:
+    page_path = page_for(index, window)
+    vp = viewport_for(page_path, n, window)
     webgl = "nowebgl" not in query
     with chromium.launch(viewport=vp) as (ctx, profile):
         page = ctx.new_page()
@@ -344,6 +365,13 @@ def main() -> int:
         "?queries; 2D only (nowebgl) is always run last, as the baseline",
     )
     ap.add_argument(
+        "--windows",
+        default="tall,1920x1080",
+        help="browser windows, each a table of its own: 'tall' = 1984 px wide and as tall as "
+        "the --cell 150 page (index.html), WxH = that window on the compact page (fit.html, "
+        f"--compact --cell {FIT_CELL})",
+    )
+    ap.add_argument(
         "--reuse",
         action="store_true",
         help="keep the converted library of the last run (pages are written again)",
@@ -359,47 +387,50 @@ def main() -> int:
         print(f"bench_gallery: {why}", file=sys.stderr)
         return 3
     sizes = [int(s) for s in args.sizes.split(",")]
+    windows = [w for w in args.windows.split(",") if w]
     pages = build_library(args.distinct, sizes, args.reuse)
-    rows = []
     big = max(sizes)
-    runs = [(n, "", f"{n} default") for n in sizes]
     names = [v for v in args.variants.split(",") if v and v != "nowebgl"] + ["nowebgl"]
-    for v in names:
-        query, label = VARIANTS.get(v, (v, v))
-        runs.append((big, query, f"{big} {label}"))
+    runs = []  # (window, n, query, label); per window: the default page for every N, then variants
+    for w in windows:
+        runs += [(w, n, "", f"{n} default") for n in sizes]
+        for v in names:
+            query, label = VARIANTS.get(v, (v, v))
+            runs.append((w, big, query, f"{big} {label}"))
+    for w in windows:
+        vp = viewport_for(page_for(pages[big], w), big, w)
+        what = "index.html, --cell 150" if w == "tall" else f"fit.html, --compact --cell {FIT_CELL}"
+        print(f"window {w}: {vp[0]} x {vp[1]} px ({what})")
     print(f"load average before: {os.getloadavg()[0]:.1f} (2 cores, shared machine)")
-    results: dict[str, list[dict]] = {label: [] for _, _, label in runs}
+    results: dict[tuple, list[dict]] = {(w, label): [] for w, _, _, label in runs}
     for _ in range(args.repeats):  # interleaved, so load changes hit every variant alike
-        for n, query, label in runs:
-            results[label].append(measure(pages[n], n, query, args.quick))
-    keys = (
-        "posters",
-        "turnable",
-        "answered",
-        "screen",
-        "issued",
-        "ready",
-        "warm",
-        "cpu",
-        "drag",
-        "heap",
-        "pss",
-        "drawn",
-        "visible",
-        "turned",
-    )
-    for n, query, label in runs:
-        res = results[label]
+        for w, n, query, label in runs:
+            results[w, label].append(measure(pages[n], n, query, args.quick, w))
+    print(f"load average after: {os.getloadavg()[0]:.1f}")
+    for w in windows:
+        table([r for r in runs if r[0] == w], results, w, sizes, args.repeats)
+    return 0
+
+
+KEYS = ("posters", "turnable", "answered", "screen", "issued", "ready", "warm", "cpu", "drag",
+        "heap", "pss", "drawn", "visible", "turned")  # fmt: skip
+
+
+def table(runs: list, results: dict, window: str, sizes: list[int], repeats: int) -> None:
+    rows = []
+    for w, n, query, label in runs:
+        res = results[w, label]
         errs = [e for r in res for e in r["errors"]]
-        med = {k: statistics.median(r[k] for r in res) for k in keys}
+        med = {k: statistics.median(r[k] for r in res) for k in KEYS}
         med.update(label=label, n=n, webgl="nowebgl" not in query, errors=len(errs),
                    all_ready=[round(r["screen"]) for r in res],
                    probe=",".join(sorted({r["probe_shown"] for r in res})))  # fmt: skip
         rows.append(med)
         if errs:
-            print(f"  errors on {label}: {errs[:3]}")
+            print(f"  errors on {label} ({window}): {errs[:3]}")
+    vp = viewport_for(page_for(OUT / f"n{max(sizes)}" / "index.html", window), max(sizes), window)
+    print(f"\n== window {window} ({vp[0]} x {vp[1]} px)")
     base = rows[-1]
-    print(f"load average after: {os.getloadavg()[0]:.1f}\n")
     print(f"{'page':<24}{'posters':>8}{'turnable':>9}{'issued':>7}{'answered':>9}{'screen':>7}{'runs (screen)':>22}"
           f"{'as':>7}{'3D ms':>7}{'warm 3D':>8}{'cpu s':>6}{'drawn':>6}{'visible':>8}{'turned':>7}"
           f"{'drag ms':>8}{'heap MB':>8}{'pss MB':>7}{'pss x':>6}{'errors':>7}")  # fmt: skip
@@ -410,17 +441,17 @@ def main() -> int:
               f"{r['cpu']:>6.2f}{r['drawn'] if r['webgl'] else '-':>6}{r['visible']:>8.0f}"
               f"{r['turned']:>5.0f}/{min(10, r['n'])}{r['drag']:>8.1f}{r['heap']:>8.1f}"
               f"{r['pss']:>7.0f}{r['pss'] / base['pss']:>6.2f}{r['errors']:>7}")  # fmt: skip
+    big = max(sizes)
     top = rows[len(sizes) - 1]
     sc = rows[len(sizes)]  # the first variant
-    print(f"\n{big} thumbnails (default page): posters in {top['posters']:.0f} ms, all turnable in {top['turnable']:.0f} ms, "
+    print(f"\n{big} thumbnails (default page, window {window}): posters in {top['posters']:.0f} ms, all turnable in {top['turnable']:.0f} ms, "
           f"a drag issued at {top['issued']:.0f} ms answered at {top['answered']:.0f} ms, on screen at {top['screen']:.0f} ms (target < 2000 ms), "
-          f"all in 3D in {top['ready']:.0f} ms (medians of {args.repeats}), "
+          f"all in 3D in {top['ready']:.0f} ms (medians of {repeats}), "
           f"{top['warm']:.0f} ms reloaded in a running browser, browser CPU {top['cpu']:.2f} s, {top['drawn']:.0f} drawn in 3D, "
           f"{top['visible']:.0f} on screen, {top['turned']:.0f}/10 turned by mouse drags; "
-          f"memory {top['pss']:.0f} MB PSS vs {base['pss']:.0f} MB posters only; "
+          f"memory {top['pss']:.0f} MB PSS, JS heap {top['heap']:.1f} MB, vs {base['pss']:.0f} MB posters only; "
           f"{sc['label']} / default: answered ratio {sc['answered'] / top['answered']:.2f}, on screen {sc['screen'] / top['screen']:.2f}, "
           f"3D ratio {sc['ready'] / top['ready']:.2f}, PSS ratio {sc['pss'] / top['pss']:.2f}")  # fmt: skip
-    return 0
 
 
 if __name__ == "__main__":

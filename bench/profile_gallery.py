@@ -1,7 +1,7 @@
 """Where a gallery page's time goes: a Chrome trace of one load, as tables.
 
     python bench/profile_gallery.py PAGE.html [--query ?mode=blit] [--until ready|turnable]
-                                   [--trace out.json]
+                                   [--trace out.json] [--window 1920x1080] [--idle 3]
 
 Opens PAGE in Debian's headless Chromium (tests/chromium.py, SwiftShader),
 records a trace over CDP (Tracing.start: toplevel, devtools.timeline,
@@ -12,7 +12,15 @@ kinds of work (EvaluateScript, FunctionCall, ParseHTML, Layout, image
 decodes, ...: self time summed by event name). Times are ms after the
 navigation (the trace's ``navigationStart`` mark). ``performance.mark``s of
 gallery.js (``gt-*``) are listed too. The viewport is the bench's (every
-cell on screen). Uses the bench's library when PAGE is omitted.
+cell on screen; ``--window WxH`` another, e.g. 1920x1080 with the bench's
+compact ``fit.html``). Uses the bench's library when PAGE is omitted.
+
+``--idle S``: once the page is ready (and 1 s later), S more seconds of an
+idle page are traced with the compositor's categories (viz, cc, gpu) and
+their frames counted: Display::DrawAndSwap (frames the display compositor
+drew), SkiaOutputSurfaceImplOnGpu::SwapBuffers (their cost in the GPU
+process), BeginMainFrame (frames the page's main thread took part in), and
+the tasks per thread. An idle page should draw no frames.
 """
 
 from __future__ import annotations
@@ -40,15 +48,16 @@ if os.environ.get("GT_TRACE_GPU"):
 
 
 def record(
-    page_path: Path, query: str, until: str, viewport, blank: bool, drag: bool
+    page_path: Path, query: str, until: str, viewport, blank: bool, drag: bool, idle: float = 0
 ) -> list[dict]:
     with chromium.launch(viewport=viewport) as (ctx, _):
         page = ctx.new_page()
         if blank:  # what bench_gallery does (to read the CPU counters before the page)
             page.goto("about:blank")
         cdp = ctx.new_cdp_session(page)
+        cats = CATEGORIES + (["viz", "cc", "gpu"] if idle else [])
         cdp.send("Tracing.start", {"transferMode": "ReturnAsStream",
-                                   "traceConfig": {"includedCategories": CATEGORIES}})  # fmt: skip
+                                   "traceConfig": {"includedCategories": cats}})  # fmt: skip
         page.goto(page_path.as_uri() + query)
         cond = {"ready": "document.documentElement.dataset.gtReady === '1'",
                 "turnable": "window.GTGallery && GTGallery.state.turnableMs !== null"}[until]  # fmt: skip
@@ -66,6 +75,11 @@ def record(
             page.evaluate("performance.mark('gt-bench-drag-done')")
         page.wait_for_function(cond, timeout=120000, polling=20)
         page.wait_for_timeout(200)
+        if idle:
+            page.wait_for_timeout(1000)
+            page.evaluate("performance.mark('gt-idle-start')")
+            page.wait_for_timeout(int(idle * 1000))
+            page.evaluate("performance.mark('gt-idle-end')")
         if drag:
             print(
                 "probe cell paints [ms, az, kind]:", page.evaluate(f"GTGallery.cell({n // 2}).log")
@@ -158,6 +172,33 @@ def analyse(events: list[dict], window_ms: float = 250.0) -> None:
         print("  self ms by event: " + ", ".join(f"{k} {v:.0f} ({count[k]})" for k, v in rows))
     if marks:
         print("\nmarks: " + ", ".join(f"{n} {(ts - t0) / 1000:.0f}" for ts, n in marks))
+    idle = dict((n, ts) for ts, n in marks if n in ("gt-idle-start", "gt-idle-end"))
+    if len(idle) == 2:
+        idle_table(events, names, idle["gt-idle-start"], idle["gt-idle-end"])
+
+
+FRAME_EVENTS = ("Display::DrawAndSwap", "SkiaOutputSurfaceImplOnGpu::SwapBuffers", "BeginMainFrame",
+                "ProxyMain::BeginMainFrame")  # fmt: skip
+
+
+def idle_table(events: list[dict], names: dict, a: float, b: float) -> None:
+    """Frames and tasks between the gt-idle-start and gt-idle-end marks (--idle)."""
+    secs = (b - a) / 1e6
+    inside = [e for e in events if e.get("ph") == "X" and "dur" in e and a <= e["ts"] < b]
+    print(f"\n== idle page, {secs:.1f} s after ready (--idle)")
+    for name in FRAME_EVENTS:
+        ev = [e for e in inside if e["name"] == name]
+        print(
+            f"  {name}: {len(ev)} ({len(ev) / secs:.1f}/s), {sum(e['dur'] for e in ev) / 1000:.0f} ms"
+        )
+    tasks = defaultdict(lambda: [0, 0.0])
+    for e in inside:
+        if e["name"] in ("ThreadControllerImpl::RunTask", "ThreadPool_RunTask", "RunTask"):
+            t = tasks[names.get((e["pid"], e["tid"]), "?")]
+            t[0] += 1
+            t[1] += e["dur"] / 1000
+    busiest = sorted(tasks.items(), key=lambda kv: -kv[1][0])[:8]
+    print("  tasks per thread: " + ", ".join(f"{k} {n} ({ms:.0f} ms)" for k, (n, ms) in busiest))
 
 
 def main() -> int:
@@ -179,6 +220,8 @@ def main() -> int:
     ap.add_argument(
         "--height", type=int, default=2900, help="viewport height (the bench's: every cell)"
     )
+    ap.add_argument("--window", help="WxH viewport instead of 1984 x --height (e.g. 1920x1080)")
+    ap.add_argument("--idle", type=float, default=0, help="trace S s of the idle page after ready")
     args = ap.parse_args()
     why = chromium.missing()
     if why:
@@ -188,9 +231,12 @@ def main() -> int:
         Path(args.page).resolve(),
         args.query,
         args.until,
-        (1984, args.height),
+        tuple(int(v) for v in args.window.lower().split("x"))
+        if args.window
+        else (1984, args.height),
         args.blank,
         args.drag,
+        args.idle,
     )
     if args.trace:
         Path(args.trace).write_text(json.dumps(events))

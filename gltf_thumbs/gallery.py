@@ -127,6 +127,28 @@ measured, not kept (gallery.js' header): the worker reading its pixels back
 into software canvases, the worker started after the strips, GPU 2D canvases,
 a separate 128 px poster image, 10 models per data script.
 
+``--compact`` (GalleryOptions.compact, ``body.gt-compact``): a one-line caption
+(the name) under each view, the LOD buttons, sizes and links in a box shown
+on hover or keyboard focus, so 100 cells of ``--cell 115`` fit a 1920 x 1080
+window (15 x 7), all on screen without the 1984 x 2700 window the bench
+needed before. ``bench/bench_gallery.py --sizes 10,100 --repeats 3 --variants
+nowebgl`` (tables per window: "tall" = index.html, --cell 150, every cell on
+screen in 1984 x 2698; 1920x1080 = fit.html, --compact --cell 115), load 0.9
+-> 3.5, 100 models: tall: drag on screen 1.73 s (runs 1.42-1.97), all in 3D
+2.04 s, CPU 3.7 s, PSS 965 MB (no WebGL: 1.69 s, 658 MB); 1920 x 1080: on
+screen 1.50 s (1.34-1.50), all in 3D 1.76 s, CPU 3.1 s, PSS 696 MB (no WebGL:
+1.36 s, 647 MB). A second run, 1920 x 1080 only (load 2.2): on screen 1.43 s
+(1.40-1.62), 3D 1.85 s, 804 MB. So the 2 s target is met on a quiet machine,
+in both windows for the first drag and in the realistic window for all-3D;
+under load 3-7 (earlier runs above) it is not. Tried, not kept: the worker
+drawing every cell into one grid-sized canvas (one compositing layer instead
+of 100, ``drawImage`` from the WebGL canvas): on screen 2.16 s vs 1.43 s, 3D
+2.92 vs 1.85 s, CPU 5.2 vs 3.3 s (the 2D copy of a 1900 x 900 canvas per
+frame costs more than the layers saved). An idle page draws no frames:
+``bench/profile_gallery.py fit.html --window 1920x1080 --idle 3`` counted 1
+Display::DrawAndSwap and 0 BeginMainFrame in the 3 s after ready (ready at
+1.46 s in that trace).
+
 Escaping: the manifest is JSON inside ``<script type="application/json">``
 with ``<``, ``>`` and ``&`` written as \\u escapes (so a name cannot close the
 script element), the title goes through ``html.escape``, and the page puts
@@ -175,6 +197,7 @@ class GalleryOptions:
     poster_size: int = 256
     elevation: float = 20.0  # initial view elevation (the renderer's default)
     cell: int = 200  # smallest cell width, CSS pixels
+    compact: bool = False  # one-line captions, details on hover (see the header)
     sprite_size: int = 128  # side of one turntable frame in the 2D strip, pixels (0: no strips)
 
 
@@ -491,8 +514,10 @@ def build_gallery(folder: str | os.PathLike, out_html: str | os.PathLike,
         three=_three_revision(),
         manifest=_manifest_json(manifest),
     )
-    if options.cell != 200:
-        page = page.replace("<body>", f'<body style="--gt-cell: {int(options.cell)}px">', 1)
+    body = (' class="gt-compact"' if options.compact else "") + (
+        f' style="--gt-cell: {int(options.cell)}px"' if options.cell != 200 else ""
+    )
+    page = page.replace("<body>", f"<body{body}>", 1)
     write_atomic(out_html, page.encode("utf-8"))
     return Gallery(
         out_html, len(models), rendered, skipped, "index.sqlite" if use_index else "folder"

@@ -23,6 +23,11 @@ def gallery_command(
     cell: int = typer.Option(
         200, "--cell", min=80, max=1024, help="smallest thumbnail width, CSS pixels"
     ),
+    compact: bool = typer.Option(
+        False,
+        "--compact",
+        help="one-line captions, details on hover: with --cell 115, 100 thumbnails fit a 1920x1080 window",
+    ),
     sprite: int = typer.Option(
         128,
         "--strip",
@@ -36,7 +41,8 @@ def gallery_command(
     from .gallery import GalleryOptions, build_gallery
 
     out = output if output is not None else folder / "index.html"
-    opts = GalleryOptions(title=title, render_missing=not no_render, cell=cell, sprite_size=sprite)
+    opts = GalleryOptions(title=title, render_missing=not no_render, cell=cell, compact=compact,
+                         sprite_size=sprite)  # fmt: skip
     result = build_gallery(folder, out, opts, log=None if quiet else typer.echo)
     if not quiet:
         for path, reason in result.skipped:

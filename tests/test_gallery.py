@@ -20,6 +20,7 @@ from file:// (and once over a loopback static server). Checks:
   frame's azimuth), and the 3D view, when it takes over (``?hold3d`` holds
   it back), starts at that frame's azimuth (IoU >= 0.85 with the 2D frame);
 - the main-thread drawing (``?mode=blit``) still draws and turns;
+- ``--compact``: shorter cells, a cell's details and LOD buttons on hover;
 - a name with markup shows as text: no <img src=x> in the DOM, no dialog;
 - ``gltf-thumbs gallery`` on bad input prints one line, exits 2, writes nothing;
 - a ``batch --render`` folder is read through its index.sqlite and its posters.
@@ -284,6 +285,42 @@ def test_gallery_over_a_static_server(library, browser):
     finally:
         server.shutdown()
         server.server_close()
+
+
+def test_compact_page_shows_details_on_hover(library, browser):
+    """``--compact``: one-line captions (shorter cells than the default page); a cell's LOD
+    buttons, sizes and links show on hover, and its LOD buttons still switch what is drawn."""
+    proc = subprocess.run([*CLI, "gallery", str(library), "-o", str(library / "compact.html"),
+                           "--compact", "--cell", "115", "--no-render", "--quiet"],
+                          capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    page, errors, dialogs = _open(browser, (library / "index.html").as_uri())
+    tall = page.locator(".gt-cell").nth(0).bounding_box()["height"]
+    page.close()
+    page, errors, dialogs = _open(browser, (library / "compact.html").as_uri())
+    st = page.evaluate("GTGallery.state")
+    assert st["drawn"] == st["models"] and st["failed"] == 0, st
+    cell = page.locator(".gt-cell").nth(0)
+    box = cell.bounding_box()
+    assert box["width"] < 200 and box["height"] < tall - 20, (box, tall)
+    more = cell.locator(".gt-more")
+    assert not more.is_visible()
+    assert cell.locator(".gt-name").is_visible()
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] - 4)  # the caption
+    assert more.is_visible() and "d-cyl" in cell.locator(".gt-info").text_content()
+    a = _shot(page, 0)
+    coarse = _manifest(library / "compact.html")["models"][0]["lods"][-1]["name"]
+    cell.locator(f'button.gt-lod[data-lod="{coarse}"]').click()
+    page.evaluate("new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r)))")
+    assert page.evaluate("GTGallery.cells()[0].lod") == coarse
+    assert more.is_visible()  # the clicked button has focus: the box stays (keyboard users)
+    page.mouse.move(1, 1)
+    page.evaluate("document.activeElement.blur()")
+    assert not more.is_visible()
+    changed = float(np.mean(np.any(np.abs(_shot(page, 0) - a) > 24, axis=2)))
+    assert changed > 0.005, f"switching to {coarse} changed {changed:.2%} of the pixels"
+    assert errors == [] and dialogs == [], (errors, dialogs)
+    page.close()
 
 
 def test_gallery_cli_bad_input(tmp_path):

@@ -175,15 +175,16 @@
     const name = el("div", "gt-name", m.name);
     name.title = m.name;
     cap.appendChild(name);
+    const more = el("div", "gt-more"); // LODs, info, links (with --compact: shown on hover)
     const lodBar = el("div", "gt-lods");
     const c = { m, index, cell, view, poster, thumb: null, lod: m.default_lod, az: m.azimuth, el: m.elevation,
                 dirty: false, drawn: false, info: null, mark: null, strip: null, frame: null, turnable: false,
                 canvas: null, ctx: null, paints: 0, shownAz: m.azimuth, shownMs: null, log: [] };
     c.mark = lodButtons(lodBar, m.lods.map((l) => l.name), m.lods.map((l) => String(l.budget ?? l.name)),
                         (name) => setLod(c, name));
-    cap.appendChild(lodBar);
+    more.appendChild(lodBar);
     c.info = el("div", "gt-info");
-    cap.appendChild(c.info);
+    more.appendChild(c.info);
     const links = el("div", "gt-links");
     const glb = el("a", null, "glb");
     glb.href = m.glb;
@@ -196,7 +197,8 @@
     } else if (m.source_name) {
       links.appendChild(el("span", "gt-src", "source: " + m.source_name));
     }
-    cap.appendChild(links);
+    more.appendChild(links);
+    cap.appendChild(more);
     cell.appendChild(cap);
     c.mark(c.lod);
     describe(c);
