@@ -52,7 +52,7 @@ bench-batch: setup ## models/s of `batch` with 1, 2, N local workers and a loopb
 
 .PHONY: bench-quality
 bench-quality: setup ## thumbnail fidelity vs QEM, gltfpack, CoACD, boxes, cylinders (tables + plots in bench/_out/quality)
-	$(VENV)/bin/pip install -q -e ".[bench]"
+	VENV=$(VENV) EXTRAS=test,bench bash scripts/setup.sh  # the bench extras, PyOpenGL 3.1.10 again after them
 	$(PY) bench/bench_quality.py --corpus $(CORPUS)
 
 .PHONY: golden bench-render

@@ -7,6 +7,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=${VENV:-.venv}
 PY=${PYTHON:-python3}
+EXTRAS=${EXTRAS:-test}  # `make bench-quality` adds "bench"; any pip install of the package
+                        # pulls pyrender's PyOpenGL 3.1.0 back, so every one goes through here
 
 need_apt=()
 ldconfig -p | grep -q 'libOSMesa.so' || need_apt+=(libosmesa6)
@@ -26,7 +28,7 @@ if [ ! -x "$VENV/bin/python" ]; then
   "$PY" -m venv "$VENV"
 fi
 "$VENV/bin/pip" install -q --upgrade pip
-"$VENV/bin/pip" install -q -e ".[test]"
+"$VENV/bin/pip" install -q -e ".[$EXTRAS]"
 # pyrender pins PyOpenGL==3.1.0, whose OSMesa binding is broken; 3.1.10 works.
 "$VENV/bin/pip" install -q "PyOpenGL==3.1.10" 2>&1 | grep -v "dependency conflicts\|requires PyOpenGL==3.1.0\|dependency resolver" || true
 
