@@ -68,7 +68,9 @@ def main() -> None:
             r = convert(path, lods=LODS, options=o)
             for b in LODS:
                 m = qm.evaluate(ref, *thumbnail_mesh(r.geometry, b))
-                m["bytes"] = len(glb_bytes(None, r.geometry, {}, [b], quantize=o.geometry.quantize))  # the --split file
+                m["bytes"] = len(
+                    glb_bytes(None, r.geometry, {}, [b], quantize=o.geometry.quantize)
+                )  # the --split file
                 m["all"] = r.size
                 res[(v, b)].append(m)
                 line.append(f"{v}{b} {m['iou']:.3f}")

@@ -74,7 +74,9 @@ def main() -> int:
                 **best,
             }
         )
-    head = f"{'model':<24}{'faces':>7}{'parts':>6}" + "".join(f"{s:>9}" for s in STAGES) + f"{'KB':>7}"
+    head = (
+        f"{'model':<24}{'faces':>7}{'parts':>6}" + "".join(f"{s:>9}" for s in STAGES) + f"{'KB':>7}"
+    )
     print(head)
     print("-" * len(head))
     for r in rows:
@@ -94,12 +96,15 @@ def main() -> int:
         print(f"FAILED {model}: {reason}")
     node = subprocess.run(
         ["node", str(ROOT / "tools" / "validate.js"), *[str(r["glb"]) for r in rows]],
-        capture_output=True, text=True,
+        capture_output=True,
+        text=True,
     )
     reports = [json.loads(line) for line in node.stdout.splitlines() if line.startswith("{")]
     clean = sum(1 for x in reports if x["errors"] == 0 and x["warnings"] == 0)
     print(f"validator: {clean}/{len(rows)} glb files with 0 errors and 0 warnings")
-    print(f"converted {len(rows)}, failed {len(failed)}; targets: total <= 300 ms and <= 24 KB (medians, Princeton)")
+    print(
+        f"converted {len(rows)}, failed {len(failed)}; targets: total <= 300 ms and <= 24 KB (medians, Princeton)"
+    )
     return 0
 
 

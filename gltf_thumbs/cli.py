@@ -69,7 +69,9 @@ def override(
         geom = dataclasses.replace(geom, nseg=nseg)  # below min_nseg, nseg wins
     if quantize is not None:
         geom = dataclasses.replace(geom, quantize=quantize)
-    return dataclasses.replace(options, approximate=approx, geometry=geom, write=WriteOptions(split=split))
+    return dataclasses.replace(
+        options, approximate=approx, geometry=geom, write=WriteOptions(split=split)
+    )
 
 
 def build_options(lods: str, split: bool, nseg: int | None, weights: str | None,
@@ -80,14 +82,38 @@ def build_options(lods: str, split: bool, nseg: int | None, weights: str | None,
 
 @app.command()
 def convert(
-    inputs: List[Path] = typer.Argument(..., help="Source models (OBJ, OFF, PLY, STL, GLB/glTF, 3MF, DAE)."),
-    output: Path = typer.Option(..., "-o", "--output", help="Output .glb (one input) or folder (several)."),
-    lods: str = typer.Option("7,20,50", "--lods", help="Budgets: most d-cylinders per LOD, comma separated."),
-    split: bool = typer.Option(False, "--split", help="Also write one glb per LOD (OUT.lod7.glb, ...)."),
-    nseg: Optional[int] = typer.Option(None, "--nseg", help=f"Segments around the widest part's rings (default {GeometryOptions.nseg}; thinner parts get fewer)."),
-    weights: Optional[str] = typer.Option(None, "--weights", help="Error weights W1,W2,W3 (surface, location, volume); default 1/3 each."),
-    preset: str = typer.Option("default", "--preset", help="default, or paper: the paper's exact method (first PCA axis, end-slice rings, no radius clamp)."),
-    quantize: bool = typer.Option(GeometryOptions.quantize, "--quantize/--no-quantize", help="KHR_mesh_quantization: int16 positions, int8 normals (half the vertex bytes)."),
+    inputs: List[Path] = typer.Argument(
+        ..., help="Source models (OBJ, OFF, PLY, STL, GLB/glTF, 3MF, DAE)."
+    ),
+    output: Path = typer.Option(
+        ..., "-o", "--output", help="Output .glb (one input) or folder (several)."
+    ),
+    lods: str = typer.Option(
+        "7,20,50", "--lods", help="Budgets: most d-cylinders per LOD, comma separated."
+    ),
+    split: bool = typer.Option(
+        False, "--split", help="Also write one glb per LOD (OUT.lod7.glb, ...)."
+    ),
+    nseg: Optional[int] = typer.Option(
+        None,
+        "--nseg",
+        help=f"Segments around the widest part's rings (default {GeometryOptions.nseg}; thinner parts get fewer).",
+    ),
+    weights: Optional[str] = typer.Option(
+        None,
+        "--weights",
+        help="Error weights W1,W2,W3 (surface, location, volume); default 1/3 each.",
+    ),
+    preset: str = typer.Option(
+        "default",
+        "--preset",
+        help="default, or paper: the paper's exact method (first PCA axis, end-slice rings, no radius clamp).",
+    ),
+    quantize: bool = typer.Option(
+        GeometryOptions.quantize,
+        "--quantize/--no-quantize",
+        help="KHR_mesh_quantization: int16 positions, int8 normals (half the vertex bytes).",
+    ),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="Print nothing but errors."),
 ) -> None:
     """Convert source models into glb thumbnails with several LODs."""
@@ -99,7 +125,9 @@ def convert(
             outs = [output / (Path(i).stem + ".glb") for i in inputs]
         else:
             if output.suffix.lower() != ".glb":
-                raise InputError(output, "output must end in .glb (or be a folder for several inputs)")
+                raise InputError(
+                    output, "output must end in .glb (or be a folder for several inputs)"
+                )
             outs = [output]
     except InputError as exc:
         fail(exc)
@@ -112,7 +140,9 @@ def convert(
             typer.echo(f"error: {exc.path}: {exc.reason}", err=True)
             continue
         if not quiet:
-            counts = ", ".join(f"lod{t.budget}: {len(t.cylinders)}" for t in result.geometry.thumbnails)
+            counts = ", ".join(
+                f"lod{t.budget}: {len(t.cylinders)}" for t in result.geometry.thumbnails
+            )
             prefix = f"[{i}/{len(inputs)}] " if len(inputs) > 1 else ""
             typer.echo(
                 f"{prefix}{src} -> {out} ({result.size / 1024:.1f} KB, "
@@ -135,7 +165,9 @@ def convert(
 @app.command()
 def decompose(
     input: Path = typer.Argument(..., help="Source model."),
-    output: Path = typer.Option(..., "-o", "--output", help="Labels file: one part number per face, a line each."),
+    output: Path = typer.Option(
+        ..., "-o", "--output", help="Labels file: one part number per face, a line each."
+    ),
 ) -> None:
     """Write the decomposition: one part number per input face (the PSB .seg format)."""
     from .decompose import decompose as run
@@ -157,10 +189,20 @@ def regenerate(
     output: Path = typer.Option(..., "-o", "--output", help="Output .glb."),
     lods: str = typer.Option("7,20,50", "--lods", help="New budgets, comma separated."),
     split: bool = typer.Option(False, "--split", help="Also write one glb per LOD."),
-    nseg: Optional[int] = typer.Option(None, "--nseg", help="Segments around the widest part's rings (default: as stored in the glb)."),
-    weights: Optional[str] = typer.Option(None, "--weights", help="Error weights W1,W2,W3 (default: as stored)."),
-    preset: Optional[str] = typer.Option(None, "--preset", help="default or paper (default: as stored)."),
-    quantize: Optional[bool] = typer.Option(None, "--quantize/--no-quantize", help="Quantized vertices (default: as stored)."),
+    nseg: Optional[int] = typer.Option(
+        None,
+        "--nseg",
+        help="Segments around the widest part's rings (default: as stored in the glb).",
+    ),
+    weights: Optional[str] = typer.Option(
+        None, "--weights", help="Error weights W1,W2,W3 (default: as stored)."
+    ),
+    preset: Optional[str] = typer.Option(
+        None, "--preset", help="default or paper (default: as stored)."
+    ),
+    quantize: Optional[bool] = typer.Option(
+        None, "--quantize/--no-quantize", help="Quantized vertices (default: as stored)."
+    ),
 ) -> None:
     """New LODs from the parts descriptor stored in a glb, without the source model.
 
@@ -195,11 +237,17 @@ def inspect(
     if as_json:
         typer.echo(json.dumps(info, indent=2))
         return
-    typer.echo(f"{input}: {info['bytes']} bytes, descriptor {info['version']}, source {info['source'].get('name', '?')}")
+    typer.echo(
+        f"{input}: {info['bytes']} bytes, descriptor {info['version']}, source {info['source'].get('name', '?')}"
+    )
     if info["parts"]:
-        typer.echo(f"  parts: {info['parts']}, slices: {info['slices']}, default scene: {info['default_scene']}")
+        typer.echo(
+            f"  parts: {info['parts']}, slices: {info['slices']}, default scene: {info['default_scene']}"
+        )
     else:
-        typer.echo(f"  no parts descriptor (a --split file: geometry and its LOD's descriptor only); default scene: {info['default_scene']}")
+        typer.echo(
+            f"  no parts descriptor (a --split file: geometry and its LOD's descriptor only); default scene: {info['default_scene']}"
+        )
     for lod in info["lods"]:
         dropped = f", dropped {len(lod['parts_dropped'])} parts" if lod["parts_dropped"] else ""
         typer.echo(
@@ -217,7 +265,9 @@ def version_callback(value: bool) -> None:
 
 @app.callback()
 def _root(
-    version: bool = typer.Option(False, "--version", callback=version_callback, is_eager=True, help="Print the version."),
+    version: bool = typer.Option(
+        False, "--version", callback=version_callback, is_eager=True, help="Print the version."
+    ),
 ) -> None:
     pass
 

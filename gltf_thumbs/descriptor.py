@@ -73,7 +73,9 @@ def _short(values) -> np.ndarray:
     return np.vectorize(lambda v: float(f"{v:.7g}"), otypes=[np.float64])(arr) if arr.size else arr
 
 
-def encode_parts(descriptor: PartsDescriptor, blob: Blob, source: dict, settings: dict | None = None) -> dict:
+def encode_parts(
+    descriptor: PartsDescriptor, blob: Blob, source: dict, settings: dict | None = None
+) -> dict:
     """The parts descriptor as a JSON object; its per-part and per-slice tables go into ``blob``."""
     rows, frames, counts, filled = [], [], [], []
     first_row = 0
@@ -150,7 +152,9 @@ def decode_parts(obj: dict, view_bytes) -> PartsDescriptor:
     if first != len(table):
         raise ValueError(f"parts hold {first} slices, the slices table {len(table)}")
     return PartsDescriptor(
-        parts=tuple(parts), bounds=np.asarray(obj["bounds"], dtype=np.float64), seed=int(obj["seed"])
+        parts=tuple(parts),
+        bounds=np.asarray(obj["bounds"], dtype=np.float64),
+        seed=int(obj["seed"]),
     )
 
 

@@ -23,7 +23,11 @@ def _capsule(a, b, r0: float, r1: float, segments: int = 40):
     d = b - a
     length = float(np.linalg.norm(d))
     body = Manifold.cylinder(length, r0, r1, segments)
-    body = body + Manifold.sphere(r0, segments) + Manifold.sphere(r1, segments).translate((0, 0, length))
+    body = (
+        body
+        + Manifold.sphere(r0, segments)
+        + Manifold.sphere(r1, segments).translate((0, 0, length))
+    )
     z = d / length
     helper = np.array([1.0, 0, 0]) if abs(z[0]) < 0.9 else np.array([0, 1.0, 0])
     x = np.cross(helper, z)

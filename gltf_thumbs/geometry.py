@@ -72,7 +72,9 @@ def build_geometry(
         if options.rings == "ends":
             positions, normals, indices = _shared_rings(part, thumbnails, p, n_around)
         else:
-            positions, normals, indices = _fitted_rings(part, thumbnails, p, n_around, options.area_rings)
+            positions, normals, indices = _fitted_rings(
+                part, thumbnails, p, n_around, options.area_rings
+            )
         parts.append(
             PartGeometry(
                 part=p,
@@ -87,7 +89,9 @@ def build_geometry(
 
 def _shared_rings(part: Part, thumbnails, p: int, n_around: int):
     """Rings at the measured slices: one vertex set shared by every LOD."""
-    cuts = sorted({s for t in thumbnails for c in t.cylinders if c.part == p for s in (c.first, c.last)})
+    cuts = sorted(
+        {s for t in thumbnails for c in t.cylinders if c.part == p for s in (c.first, c.last)}
+    )
     positions, normals = _rings(part, np.array(cuts), n_around)
     ring_of = {s: i for i, s in enumerate(cuts)}
     indices = {}
@@ -113,7 +117,10 @@ def _fitted_rings(part: Part, thumbnails, p: int, n_around: int, area_rings: boo
         pos, nrm = _rings(part, cuts, n_around, values, area_rings)
         local = []
         for i in range(len(cuts)):
-            key = pos[i * n_around : (i + 1) * n_around].tobytes() + nrm[i * n_around : (i + 1) * n_around].tobytes()
+            key = (
+                pos[i * n_around : (i + 1) * n_around].tobytes()
+                + nrm[i * n_around : (i + 1) * n_around].tobytes()
+            )
             if key not in ring_index:
                 ring_index[key] = n_rings
                 pos_list.append(pos[i * n_around : (i + 1) * n_around])
@@ -137,7 +144,9 @@ def ring_x(part: Part, cuts: np.ndarray) -> np.ndarray:
     return x
 
 
-def fit_rings(part: Part, cuts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def fit_rings(
+    part: Part, cuts: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Ring values of a continuous piecewise-linear tube fitted to all slices.
 
     The tube through rings at ``ring_x(part, cuts)`` is linear in x between
@@ -197,7 +206,9 @@ def strip_to_triangles(strip: np.ndarray) -> np.ndarray:
     return tri[keep]
 
 
-def _rings(part: Part, cuts: np.ndarray, nseg: int, values=None, area_rings: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def _rings(
+    part: Part, cuts: np.ndarray, nseg: int, values=None, area_rings: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """Vertices of the rings at slices ``cuts``, source frame.
 
     ``values`` (centres, radii, their slopes) from ``fit_rings``; None takes

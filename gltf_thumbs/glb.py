@@ -165,7 +165,9 @@ def glb_bytes(
                        "count": len(raw) // np.dtype(dtype).itemsize, "type": "SCALAR"}  # fmt: skip
                 accessors.append(acc)
                 pending.append(acc)
-                pad = -len(raw) % np.dtype(dtype).itemsize  # accessor offsets: multiples of the size
+                pad = (
+                    -len(raw) % np.dtype(dtype).itemsize
+                )  # accessor offsets: multiples of the size
                 index_chunks += [raw, b"\x00" * pad]
                 index_size += len(raw) + pad
                 prim = {"attributes": attributes, "indices": len(accessors) - 1,
@@ -300,7 +302,11 @@ class GlbContents:
         stride = view.get("byteStride", dtype.itemsize * width)
         start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
         rows = np.ndarray(
-            (acc["count"], width), dtype, self.binary, offset=start, strides=(stride, dtype.itemsize)
+            (acc["count"], width),
+            dtype,
+            self.binary,
+            offset=start,
+            strides=(stride, dtype.itemsize),
         )
         if acc.get("normalized") and dtype.kind in "iu":  # KHR_mesh_quantization
             rows = np.maximum(rows.astype(np.float32) / np.iinfo(dtype).max, -1.0)
@@ -331,12 +337,14 @@ def read_glb(path: str | os.PathLike, require_descriptor: bool = True) -> GlbCon
     if extras is None:
         if require_descriptor:
             raise InputError(
-                path, f"has no gltf-thumbs parts descriptor (extras.{EXTRAS_KEY}); was it written by gltf-thumbs?"
+                path,
+                f"has no gltf-thumbs parts descriptor (extras.{EXTRAS_KEY}); was it written by gltf-thumbs?",
             )
     file_version = (extras or {}).get("version")
     if extras is not None and str(file_version).split(".")[0] != DESCRIPTOR_VERSION.split(".")[0]:
         raise InputError(
-            path, f"descriptor version {file_version} is not supported (this is {DESCRIPTOR_VERSION})"
+            path,
+            f"descriptor version {file_version} is not supported (this is {DESCRIPTOR_VERSION})",
         )
     views = gltf.get("bufferViews", [])
 

@@ -36,7 +36,9 @@ def summary(path: str | os.PathLike) -> dict:
             for prim in gltf["meshes"][node["mesh"]]["primitives"]:
                 idx = gltf["accessors"][prim["indices"]]
                 indices = contents.accessor(prim["indices"])
-                used.setdefault(tuple(sorted(prim["attributes"].items())), set()).update(np.unique(indices).tolist())
+                used.setdefault(tuple(sorted(prim["attributes"].items())), set()).update(
+                    np.unique(indices).tolist()
+                )
                 nbytes += _accessor_bytes(idx)
                 if prim.get("mode", 4) == 5:
                     triangles += len(strip_to_triangles(indices))
@@ -44,7 +46,10 @@ def summary(path: str | os.PathLike) -> dict:
                     triangles += idx["count"] // 3
         vertices = sum(len(v) for v in used.values())
         for attrs, v in used.items():
-            nbytes += len(v) * sum(_accessor_bytes(gltf["accessors"][a]) // gltf["accessors"][a]["count"] for _, a in attrs)
+            nbytes += len(v) * sum(
+                _accessor_bytes(gltf["accessors"][a]) // gltf["accessors"][a]["count"]
+                for _, a in attrs
+            )
         lods.append(
             {
                 "name": scene.get("name", f"scene{i}"),
@@ -63,7 +68,13 @@ def summary(path: str | os.PathLike) -> dict:
         "file": str(path),
         "bytes": contents.size,
         "version": contents.version
-        or next((((s.get("extras") or {}).get("gltf_thumbs") or {}).get("version") for s in gltf.get("scenes", [])), None),
+        or next(
+            (
+                ((s.get("extras") or {}).get("gltf_thumbs") or {}).get("version")
+                for s in gltf.get("scenes", [])
+            ),
+            None,
+        ),
         "source": contents.source,
         "parts": len(desc.parts) if desc else 0,
         "slices": sum(p.n_slices for p in desc.parts) if desc else 0,
@@ -82,4 +93,8 @@ def _scene_nodes(gltf: dict, scene: dict) -> list[int]:
 
 
 def _accessor_bytes(acc: dict) -> int:
-    return acc["count"] * np.dtype(COMPONENT_DTYPE[acc["componentType"]]).itemsize * TYPE_WIDTH[acc["type"]]
+    return (
+        acc["count"]
+        * np.dtype(COMPONENT_DTYPE[acc["componentType"]]).itemsize
+        * TYPE_WIDTH[acc["type"]]
+    )

@@ -192,7 +192,10 @@ def settings_of(options: Options) -> dict:
 
     return {
         "preset": options.preset,
-        "approximate": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(options.approximate).items()},
+        "approximate": {
+            k: list(v) if isinstance(v, tuple) else v
+            for k, v in asdict(options.approximate).items()
+        },
         "geometry": asdict(options.geometry),
     }
 
@@ -211,14 +214,20 @@ def apply_settings(options: Options, settings: dict | None) -> Options:
 
     def merge(obj, stored):
         known = {f.name for f in fields(obj)}
-        values = {k: tuple(v) if isinstance(v, list) else v for k, v in (stored or {}).items() if k in known}
+        values = {
+            k: tuple(v) if isinstance(v, list) else v
+            for k, v in (stored or {}).items()
+            if k in known
+        }
         return replace(obj, **values)
 
     return replace(
         options,
         preset=str(settings.get("preset", options.preset)),
-        approximate=merge(options.approximate, {**BEFORE, **settings["approximate"]}
-                          if "approximate" in settings else None),  # fmt: skip
+        approximate=merge(
+            options.approximate,
+            {**BEFORE, **settings["approximate"]} if "approximate" in settings else None,
+        ),  # fmt: skip
         geometry=merge(options.geometry, settings.get("geometry")),
     )
 

@@ -84,7 +84,17 @@ def convert(
     split = _write_outputs(out, data, geometry, source, options)
     lap("write")
     timings["total"] = sum(timings.values())
-    return Result(str(path), str(out) if out else None, mesh, decomposition, descriptor, geometry, data, timings, split)
+    return Result(
+        str(path),
+        str(out) if out else None,
+        mesh,
+        decomposition,
+        descriptor,
+        geometry,
+        data,
+        timings,
+        split,
+    )
 
 
 def regenerate(
@@ -116,8 +126,17 @@ def regenerate(
                      settings=settings_of(options))  # fmt: skip
     split = _write_outputs(out, data, geometry, contents.source, options)
     mesh = Mesh(descriptor.bounds, _empty_faces(), str(path))
-    return Result(str(path), str(out) if out else None, mesh, None, descriptor, geometry, data,
-                  {"total": time.perf_counter() - t0}, split)
+    return Result(
+        str(path),
+        str(out) if out else None,
+        mesh,
+        None,
+        descriptor,
+        geometry,
+        data,
+        {"total": time.perf_counter() - t0},
+        split,
+    )
 
 
 def split_path(out: str | os.PathLike, budget: int) -> Path:

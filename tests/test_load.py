@@ -47,14 +47,26 @@ CASES = {
     "missing": (lambda d: d / "nope.obj", "no such file"),
     "empty": (lambda d: put(d / "empty.obj", b""), "is empty"),
     "unknown format": (lambda d: put(d / "m.xyz9", "1 2 3"), "unknown format"),
-    "png named obj": (lambda d: put(d / "pic.obj", b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR" + bytes(64)), "not a OBJ file"),
+    "png named obj": (
+        lambda d: put(d / "pic.obj", b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR" + bytes(64)),
+        "not a OBJ file",
+    ),
     "text named glb": (lambda d: put(d / "t.glb", "hello world"), "magic"),
     "text named ply": (lambda d: put(d / "t.ply", "solid nothing"), "not a PLY file"),
-    "point cloud": (lambda d: put(d / "pc.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n"), "no faces"),
+    "point cloud": (
+        lambda d: put(d / "pc.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n"),
+        "no faces",
+    ),
     "nan": (lambda d: put(d / "nan.obj", TETRA.format(x="nan")), "NaN or infinite"),
     "inf off": (lambda d: put(d / "inf.off", OFF_TETRA.format(x="inf", i=3)), "NaN or infinite"),
-    "index out of range": (lambda d: put(d / "oor.off", OFF_TETRA.format(x=1, i=9)), "out of range"),
-    "flat": (lambda d: put(d / "flat.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n"), "flat"),
+    "index out of range": (
+        lambda d: put(d / "oor.off", OFF_TETRA.format(x=1, i=9)),
+        "out of range",
+    ),
+    "flat": (
+        lambda d: put(d / "flat.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n"),
+        "flat",
+    ),
 }
 
 
@@ -79,7 +91,10 @@ def test_many_disconnected_pieces(tmp_path):
     assert_clean_failure(run_convert(src, out), out, "dust.obj", "disconnected pieces")
 
 
-@pytest.mark.parametrize("lods,word", [("0", "at least 1"), ("7,abc", "not a whole number"), ("-3", "at least 1"), ("", "")])
+@pytest.mark.parametrize(
+    "lods,word",
+    [("0", "at least 1"), ("7,abc", "not a whole number"), ("-3", "at least 1"), ("", "")],
+)
 def test_bad_budget(tmp_path, lods, word):
     v, f = elliptic_cylinder(1.0, 0.5, 4.0, 24, 8)
     src = write_obj(tmp_path / "c.obj", v, f)
@@ -103,7 +118,16 @@ def _gltf_with_buffer_uri(tmp_path, uri):
         "asset": {"version": "2.0"},
         "buffers": [{"uri": uri, "byteLength": 36}],
         "bufferViews": [{"buffer": 0, "byteLength": 36}],
-        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}],
+        "accessors": [
+            {
+                "bufferView": 0,
+                "componentType": 5126,
+                "count": 3,
+                "type": "VEC3",
+                "min": [0, 0, 0],
+                "max": [1, 1, 0],
+            }
+        ],
         "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
         "nodes": [{"mesh": 0}],
         "scenes": [{"nodes": [0]}],
@@ -147,19 +171,28 @@ def test_scene_flattened_with_transforms(tmp_path):
     import trimesh
 
     scene = trimesh.Scene()
-    scene.add_geometry(trimesh.creation.box(), transform=trimesh.transformations.translation_matrix([10, 0, 0]))
-    scene.add_geometry(trimesh.creation.icosphere(subdivisions=1), transform=trimesh.transformations.translation_matrix([0, 5, 0]))
+    scene.add_geometry(
+        trimesh.creation.box(), transform=trimesh.transformations.translation_matrix([10, 0, 0])
+    )
+    scene.add_geometry(
+        trimesh.creation.icosphere(subdivisions=1),
+        transform=trimesh.transformations.translation_matrix([0, 5, 0]),
+    )
     scene.export(tmp_path / "scene.glb")
     mesh = load_mesh(tmp_path / "scene.glb")
     assert len(mesh.faces) == 12 + 80
-    assert mesh.bounds[1][0] == pytest.approx(10.5) and mesh.bounds[1][1] == pytest.approx(6.0, abs=1e-6)
+    assert mesh.bounds[1][0] == pytest.approx(10.5) and mesh.bounds[1][1] == pytest.approx(
+        6.0, abs=1e-6
+    )
 
 
 def test_face_order_kept_and_soup_merged(tmp_path):
     import trimesh
 
     box = trimesh.creation.box()
-    soup = trimesh.Trimesh(box.triangles.reshape(-1, 3), np.arange(36).reshape(-1, 3), process=False)
+    soup = trimesh.Trimesh(
+        box.triangles.reshape(-1, 3), np.arange(36).reshape(-1, 3), process=False
+    )
     soup.export(tmp_path / "soup.stl")
     mesh = load_mesh(tmp_path / "soup.stl")
     assert len(mesh.faces) == 12 and len(mesh.vertices) == 8
@@ -169,8 +202,19 @@ def test_face_order_kept_and_soup_merged(tmp_path):
 def test_real_binary_one_line_no_traceback(tmp_path):
     out = tmp_path / "x.glb"
     proc = subprocess.run(
-        [sys.executable, "-m", "gltf_thumbs.cli", "convert", str(tmp_path / "missing.off"), "-o", str(out)],
-        capture_output=True, text=True, cwd=ROOT, timeout=120,
+        [
+            sys.executable,
+            "-m",
+            "gltf_thumbs.cli",
+            "convert",
+            str(tmp_path / "missing.off"),
+            "-o",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
     )
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [f"error: {tmp_path / 'missing.off'}: no such file"]

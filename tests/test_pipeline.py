@@ -18,7 +18,9 @@ runner = CliRunner()
 @pytest.fixture(scope="module")
 def converted(figure_obj, tmp_path_factory):
     out = tmp_path_factory.mktemp("conv") / "figure.glb"
-    result = runner.invoke(app, ["convert", str(figure_obj), "-o", str(out), "--lods", "7,20,50", "--split"])
+    result = runner.invoke(
+        app, ["convert", str(figure_obj), "-o", str(out), "--lods", "7,20,50", "--split"]
+    )
     assert result.exit_code == 0, result.output
     return out
 
@@ -52,8 +54,11 @@ def test_schema(converted):
 
     import jsonschema
 
-    schema = json.loads(resources.files("gltf_thumbs").joinpath("schema/gltf_thumbs-1.0.0.schema.json").read_text())
+    schema = json.loads(
+        resources.files("gltf_thumbs").joinpath("schema/gltf_thumbs-1.0.0.schema.json").read_text()
+    )
     g = read_glb(converted).gltf
+
     def check(obj, kind):
         jsonschema.validate(obj, {**schema, "$ref": f"#/$defs/{kind}"})
 
@@ -107,7 +112,9 @@ def test_deterministic(figure_obj, tmp_path):
 
 
 def test_budget_smaller_than_parts(figure_obj, tmp_path):
-    result = runner.invoke(app, ["convert", str(figure_obj), "-o", str(tmp_path / "t.glb"), "--lods", "2"])
+    result = runner.invoke(
+        app, ["convert", str(figure_obj), "-o", str(tmp_path / "t.glb"), "--lods", "2"]
+    )
     assert result.exit_code == 0, result.output
     assert "left out" in result.output
     c = read_glb(tmp_path / "t.glb")
@@ -138,7 +145,9 @@ def test_inspect_json(converted):
 
 def test_options_reach_the_file(figure_obj, tmp_path):
     out = tmp_path / "n.glb"
-    result = runner.invoke(app, ["convert", str(figure_obj), "-o", str(out), "--nseg", "6", "--weights", "1,0,0"])
+    result = runner.invoke(
+        app, ["convert", str(figure_obj), "-o", str(out), "--nseg", "6", "--weights", "1,0,0"]
+    )
     assert result.exit_code == 0, result.output
     c = read_glb(out)
     # every part's tube draws whole rings of 6 vertices
@@ -166,21 +175,33 @@ def test_regenerate_uses_the_stored_settings(figure_obj, tmp_path):
     assert result.exit_code == 0, result.output
     settings = read_glb(made).gltf["extras"]["gltf_thumbs"]["settings"]
     assert settings["preset"] == "paper" and settings["geometry"]["nseg"] == 8
-    assert settings["geometry"]["quantize"] is False and settings["approximate"]["weights"] == [1, 0, 0]
+    assert settings["geometry"]["quantize"] is False and settings["approximate"]["weights"] == [
+        1,
+        0,
+        0,
+    ]
     again = tmp_path / "again.glb"
     result = runner.invoke(app, ["regenerate", str(made), "-o", str(again)])
     assert result.exit_code == 0, result.output
     assert again.read_bytes() == made.read_bytes()
     # a flag given to regenerate wins over the stored setting
     changed = tmp_path / "changed.glb"
-    result = runner.invoke(app, ["regenerate", str(made), "-o", str(changed), "--preset", "default", "--quantize"])
+    result = runner.invoke(
+        app, ["regenerate", str(made), "-o", str(changed), "--preset", "default", "--quantize"]
+    )
     assert result.exit_code == 0, result.output
     s2 = read_glb(changed).gltf["extras"]["gltf_thumbs"]["settings"]
-    assert s2["preset"] == "default" and s2["geometry"]["quantize"] is True and s2["geometry"]["nseg"] == 8
+    assert (
+        s2["preset"] == "default"
+        and s2["geometry"]["quantize"] is True
+        and s2["geometry"]["nseg"] == 8
+    )
     assert settings["geometry"]["rings"] == "ends" and s2["geometry"]["rings"] == "fit"
     assert changed.stat().st_size < made.stat().st_size
     assert_valid(made, changed)
-    bad = runner.invoke(app, ["regenerate", str(made), "-o", str(tmp_path / "x.glb"), "--preset", "nope"])
+    bad = runner.invoke(
+        app, ["regenerate", str(made), "-o", str(tmp_path / "x.glb"), "--preset", "nope"]
+    )
     assert bad.exit_code == 2 and "--preset" in bad.output and not (tmp_path / "x.glb").exists()
 
 
