@@ -19,6 +19,8 @@ from file:// (and once over a loopback static server). Checks:
   the neighbour's do not, silhouette IoU >= 0.85 with pyrender at the
   frame's azimuth), and the 3D view, when it takes over (``?hold3d`` holds
   it back), starts at that frame's azimuth (IoU >= 0.85 with the 2D frame);
+  the 2D comparisons at the strip's 128 px, masks at 246/255 (a lit white table top
+  sits at 230-240: a lower cut splits it differently in the two renderers);
 - the main-thread drawing (``?mode=blit``) still draws and turns;
 - ``--compact``: shorter cells, a cell's details and LOD buttons on hover;
 - a name with markup shows as text: no <img src=x> in the DOM, no dialog;
@@ -39,6 +41,7 @@ import subprocess
 import sys
 import threading
 from pathlib import Path
+from urllib.parse import unquote
 
 import chromium
 import numpy as np
@@ -123,7 +126,18 @@ def _inner(a: np.ndarray) -> np.ndarray:
 
 
 def _mask(rgb: np.ndarray) -> np.ndarray:
-    return np.any(rgb < 235, axis=2)
+    # the background is pure white; 246, not lower: a lit white table top sits at 230-240,
+    # where our renderer and the browser differ by a few levels (235 split it: IoU 0.80-0.87)
+    return np.any(rgb < 246, axis=2)
+
+
+def _at(rgb: np.ndarray, size: int) -> np.ndarray:
+    """``rgb`` resized to size x size: a 2D strip frame is compared at its own resolution
+    (a 128 px frame upscaled blurs a table's thin legs out of an IoU at the cell's size)."""
+    from PIL import Image
+
+    img = Image.fromarray(np.clip(rgb, 0, 255).astype(np.uint8))
+    return np.asarray(img.resize((size, size), Image.Resampling.LANCZOS)).astype(np.int16)
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -168,7 +182,7 @@ def test_gallery_loads_turns_and_switches_lod(library, browser):
     )
 
     m0 = manifest["models"][0]
-    glb0 = library / m0["glb"]
+    glb0 = library / unquote(m0["glb"])  # the manifest holds URLs
     side = json.loads((library / m0["poster"]).with_suffix(".json").read_text())
     assert side["azimuth"] == m0["azimuth"]  # the gallery rendered this poster and kept its view
     a, b = _shot(page, 0), _shot(page, 1)
@@ -417,14 +431,14 @@ def test_drag_turns_the_2d_strip_without_webgl(library, browser):
     changed = float(np.mean(np.any(np.abs(a2 - a) > 24, axis=2)))
     assert changed > 0.02, f"dragging the 2D strip changed {changed:.1%} of thumbnail 0"
     assert np.abs(b2 - b).max() <= 2, "dragging thumbnail 0 changed thumbnail 1"
-    size = a.shape[1]
-    glb0 = library / m0["glb"]
+    size = sp["size"]  # the strip frame's own resolution (see _at)
+    glb0 = library / unquote(m0["glb"])  # the manifest holds URLs
     want = _pyrender_mask(glb0, m0["default_lod"], after["shownAz"], before["el"], size)
     old = _pyrender_mask(glb0, m0["default_lod"], before["az"], before["el"], size)
-    iou_new, iou_old = _iou(_mask(a2), want), _iou(_mask(a2), old)
+    iou_new, iou_old = _iou(_mask(_at(a2, size)), want), _iou(_mask(_at(a2, size)), old)
     if not (iou_new >= 0.85 and iou_new > iou_old):
         pytest.fail(f"2D strip frame vs pyrender at {after['shownAz']}: IoU {iou_new:.3f} "
-                    f"(old view {iou_old:.3f}); see {_save('strip', a, a2, 255 - want * 200)}")  # fmt: skip
+                    f"(old view {iou_old:.3f}); see {_save('strip', _at(a, size), _at(a2, size), 255 - want * 200)}")  # fmt: skip
     _drag(page, 0, -120)  # back to the poster's frame
     back = page.evaluate("GTGallery.cell(0)")
     assert back["shownAz"] == pytest.approx(before["az"]) and back["shown"] == "2d"
@@ -472,7 +486,8 @@ def test_3d_takes_over_at_the_strip_angle(library, browser):
         two_d["shownAz"]
     )
     s3d = _shot(page, 0)
-    iou = _iou(_mask(s3d), _mask(s2d))
+    n = _manifest(library / "index.html")["models"][0]["sprite"]["size"]
+    iou = _iou(_mask(_at(s3d, n)), _mask(_at(s2d, n)))  # at the 2D frame's resolution
     if iou < 0.85:
         pytest.fail(
             f"3D takeover vs the 2D frame: IoU {iou:.3f}; see {_save('takeover', s2d, s3d)}"
