@@ -9,17 +9,14 @@ parts joined the way a modeller's would be.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from helpers import CORPUS  # ../shared/corpus or $GLTF_THUMBS_CORPUS
 
 from gltf_thumbs.decompose import decompose
 from gltf_thumbs.errors import InputError
 from gltf_thumbs.options import DecomposeOptions
 from gltf_thumbs.types import Decomposition, Mesh
-
-CORPUS = Path(__file__).resolve().parents[2] / "shared" / "corpus"
 
 # ---------------------------------------------------------------------------
 # shapes
@@ -462,7 +459,9 @@ def test_max_parts_caps_the_count():
 # the corpus's hard models
 
 
-@pytest.mark.skipif(not CORPUS.exists(), reason="../shared/corpus is absent")
+@pytest.mark.skipif(
+    not CORPUS.exists(), reason=f"corpus not found at {CORPUS} (set GLTF_THUMBS_CORPUS)"
+)
 @pytest.mark.parametrize("name", ["truck.obj", "woody.obj", "teapot.obj", "ogre.obj", "beast.obj"])
 def test_hard_corpus_models(name):
     import trimesh
@@ -478,7 +477,9 @@ def test_hard_corpus_models(name):
     assert d.n_parts <= DecomposeOptions().max_parts
 
 
-@pytest.mark.skipif(not CORPUS.exists(), reason="../shared/corpus is absent")
+@pytest.mark.skipif(
+    not CORPUS.exists(), reason=f"corpus not found at {CORPUS} (set GLTF_THUMBS_CORPUS)"
+)
 def test_psb_model_against_humans():
     """One benchmark model stays near the measured score (see bench_decompose.py)."""
     import trimesh

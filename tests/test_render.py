@@ -9,8 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import render_models as rm
-
-CORPUS = Path(__file__).resolve().parents[2] / "shared" / "corpus"
+from helpers import CORPUS  # ../shared/corpus or $GLTF_THUMBS_CORPUS
 
 
 @pytest.fixture(scope="module")
@@ -211,7 +210,10 @@ def test_backend_errors_say_what_to_install(monkeypatch):
         render_backend.choose("auto")
 
 
-@pytest.mark.skipif(not (CORPUS / "misc" / "teapot.obj").exists(), reason="no ../shared/corpus")
+@pytest.mark.skipif(
+    not (CORPUS / "misc" / "teapot.obj").exists(),
+    reason=f"corpus not found at {CORPUS} (set GLTF_THUMBS_CORPUS)",
+)
 def test_corpus_source_open_mesh():
     """An open source model (the teapot) renders, its inside too (double-sided)."""
     import gltf_thumbs
