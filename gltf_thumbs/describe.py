@@ -42,6 +42,17 @@ Per part (the paper's "parts descriptor"):
    best-axis score uses the same radii. ``"extent"``: every slice so.
 5. Slices with too few samples are filled by linear interpolation from their
    neighbours and flagged in ``filled``.
+6. Robust pass along the axis (``median_slices`` = 17, ``median_tol`` = 0.5;
+   off in the paper preset): a slice where an edge of its ellipse's box
+   (centre -/+ radius, along y or z) is more than 0.5 x the radius along
+   that axis off the median of the 17 slices around it takes that median
+   (centres and radii). A leg's stub the decomposition left in a table top
+   (141, 142) makes a run of 5-10 slices thick and shifted towards the leg,
+   and more cylinders followed them into a wavy blob between the legs; a
+   run of up to 8 such slices now takes its neighbours' slab. A monotone
+   run (a cone, a taper) is its own median; the window shrinks to stay
+   centred at the part's ends. The best-axis score uses the slices without
+   this pass.
 
 Measured (silhouette IoU, mean over the 38 Princeton models, LOD 7 / 20 / 50;
 bench/_quality_ab.py, A and B in one run; "ceiling" = every slice a ring):
@@ -100,10 +111,53 @@ Per slice, the fit or the box, whichever reaches nearer the points' reach in
 0.9030 / 0.9207, no gain for 8 projections a slice.
 Known: a table top (141) whose part holds the legs' tops has slices made
 wide and thick by the stubs; more cylinders follow them (LOD 7 0.939, LOD 50
-0.909) - a decomposition matter as much as a slicing one.
+0.909) - a decomposition matter as much as a slicing one (142: three whole
+legs of its eight stay in the top, humans give each leg 1.3-1.7% of the
+area; our five leg parts hold 0.8-1.5%).
+
+The robust pass (step 6), bench/_quality_ab.py over the 38 models against
+the defaults before it (A: 0.8231 / 0.9027 / 0.9206, worst human segment
+0.03649 / 0.00894 / 0.00770 at LOD 7 / 20 / 50); W = median_slices, tol =
+median_tol, "max" = tolerance x the median's larger radius for both axes
+(a thin top's stub must then jump by a share of the top's width):
+
+  ============================ ====== ====== ====== ========================
+  W, tol                       7      20     50     worst 7 / 20 / 50
+  ============================ ====== ====== ====== ========================
+  9, 0 (plain running median)  0.824  0.906  0.924  0.0363 / 0.0088 / 0.0078
+  15, 0                        0.822  0.908  0.925  0.0346 / 0.0086 / 0.0078
+  21, 0                        0.823  0.907  0.922  0.0347 / 0.0087 / 0.0081
+  15, 0.15 max                 0.8248 0.9078 0.9250 0.03579 0.00872 0.00769
+  15, 0.2 max                  0.8246 0.9075 0.9249 0.03579 0.00872 0.00771
+  21, 0.15 max                 0.8243 0.9070 0.9226 0.03577 0.00870 0.00787
+  15, 0.2 per axis             0.8225 0.9084 0.9260 0.03438 0.00867 0.00767
+  21, 0.2 per axis             0.8224 0.9081 0.9240 0.03475 0.00863 0.00782
+  13, 0.5 per axis             0.8245 0.9075 0.9252 0.03622 0.00875 0.00766
+  15, 0.5 per axis             0.8247 0.9076 0.9253 0.03571 0.00873 0.00767
+  17, 0.4 per axis             0.8246 0.9080 0.9257 0.03569 0.00873 0.00771
+  17, 0.5 per axis (default)   0.8247 0.9079 0.9255 0.03569 0.00874 0.00770
+  17, 0.7 per axis             0.8248 0.9081 0.9252 0.03569 0.00875 0.00769
+  19, 0.5 per axis             0.8248 0.9078 0.9253 0.03571 0.00873 0.00772
+  21, 0.5 / 0.7 / 1.0 per axis 0.8247 0.9079-0.9080 0.9248-0.9251 0.0357 / 0.0087-0.0088 / 0.00769-0.00775
+  25, 0.5 per axis             0.8245 0.9076 0.9245 0.03576 0.00867 0.00776
+  ============================ ====== ====== ====== ========================
+
+With the default, LOD 7 / 20 / 50: table 142 0.837 / 0.835 / 0.846 ->
+0.877 / 0.920 / 0.926 (a flat elliptic top on five legs; the three legs
+left in the top are gone, they were a blob), table 141 0.939 / 0.916 /
+0.909 -> 0.943 / 0.948 / 0.947, chair 101 0.814 / 0.867 / 0.875 -> 0.827 /
+0.916 / 0.925; the largest loss is 0.005 (glasses 41, LOD 50; 0.002 at
+LOD 7 and 20), the model wins 45% / 58% / 71% of the time; split-file bytes
+14.4 -> 14.4 KB at LOD 50 (8.7 -> 8.6 at 20). A plain running median (tol
+0) smooths real bends and loses worst-part distance at LOD 50; a small
+per-axis tolerance (0.2) does the same at LOD 7 (chair 101: 0.814 ->
+0.731); a wide window (21+) with a tight tolerance flattens an octopus'
+tentacle roots (122: LOD 50 0.925 -> 0.901).
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -187,12 +241,13 @@ def best_axis(
     rather than along its widest extent, where slices are not ellipses.
     """
     scores = []
+    unsmoothed = replace(options, median_slices=0)  # the score: slices as they are
     frames = [rotation[:, [0, 1, 2]], rotation[:, [1, 2, 0]], rotation[:, [2, 0, 1]]]
     for frame in frames:
         local = (points - center) @ frame
         lo, hi = float(local[:, 0].min()), float(local[:, 0].max())
         n = options.axis_slices
-        c, r, _ = measure_slices(local, lo, hi, n, options)
+        c, r, _ = measure_slices(local, lo, hi, n, unsmoothed)
         k = np.clip(((local[:, 0] - lo) / max(hi - lo, 1e-300) * n).astype(int), 0, n - 1)
         e = (local[:, 1:] - c[k]) / r[k]
         dist = np.abs(np.sqrt((e * e).sum(axis=1)) - 1) * np.sqrt(r[k].prod(axis=1))
@@ -317,9 +372,41 @@ def measure_slices(
         for arr in (centers, radii):
             for j in range(2):
                 arr[:, j] = np.interp(at, idx, arr[idx, j])
+    if options.median_slices > 1:
+        centers, radii = _robust_along(centers, radii, options)
     floor = 1e-4 * span
     radii = np.maximum(radii, floor)
     return centers, radii, filled
+
+
+def _robust_along(centers, radii, options):
+    """Slices that jump away from their neighbours along the axis, back in line.
+
+    Per slice the median of the centres and of the radii of the
+    ``options.median_slices`` slices around it (the window shrinks towards
+    the part's ends so it stays centred: the end slices keep theirs). With
+    ``options.median_tol`` > 0 only the slices where an edge of the
+    ellipse's box (centre -/+ radius, along y or z) is off the median's by
+    more than ``median_tol`` x the median's radius along that axis take the
+    median; 0: every slice does. A run of up to ``median_slices // 2``
+    perturbed slices (a leg's stub under a table top) is replaced by its
+    neighbours'; a monotone run of slices (a cone, a taper) is its own median.
+    """
+    n = len(radii)
+    half = options.median_slices // 2
+    vals = np.concatenate([centers, radii], axis=1)
+    med = vals.copy()
+    for i in range(n):
+        h = min(half, i, n - 1 - i)
+        if h > 0:
+            med[i] = np.median(vals[i - h : i + h + 1], axis=0)
+    if options.median_tol > 0:
+        box = np.concatenate([vals[:, :2] - vals[:, 2:], vals[:, :2] + vals[:, 2:]], 1)
+        mbox = np.concatenate([med[:, :2] - med[:, 2:], med[:, :2] + med[:, 2:]], 1)
+        # per axis: a table top's thickness is its own scale, not its width
+        out = (np.abs(box - mbox) > options.median_tol * np.tile(med[:, 2:], 2)).any(axis=1)
+        med = np.where(out[:, None], med, vals)
+    return med[:, :2].copy(), med[:, 2:].copy()
 
 
 def _extent_radii(local, k, n, centers, radii, options, outline, lo, span):

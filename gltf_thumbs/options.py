@@ -101,6 +101,13 @@ class DescribeOptions:
     # a cup's U-shaped cross-sections (describe.py header has the numbers)
     radii: str = "auto"
     radii_tol: float = 0.05
+    # robust pass along the axis (describe._robust_along): a slice whose
+    # ellipse's box strays from the median of the median_slices slices around
+    # it by more than median_tol x the median's radius (per axis) takes that
+    # median (a leg's stub left in a table top); median_tol 0 = every slice;
+    # median_slices 0 = off (the paper)
+    median_slices: int = 17
+    median_tol: float = 0.5
     seed: int = 0
 
 
@@ -172,11 +179,13 @@ def with_preset(options: Options, preset: str) -> Options:
 
     if preset == "default":  # the knobs a preset sets, back to their defaults
         d, a, g = DescribeOptions(), ApproximateOptions(), GeometryOptions()
-        return replace(options, describe=replace(options.describe, axis=d.axis, clamp_radii=d.clamp_radii, radii=d.radii),
+        return replace(options, describe=replace(options.describe, axis=d.axis, clamp_radii=d.clamp_radii, radii=d.radii,
+                                                 median_slices=d.median_slices),
                        approximate=replace(options.approximate, keep=a.keep, split=a.split),
                        geometry=replace(options.geometry, rings=g.rings), preset="default")  # fmt: skip
     if preset == "paper":
-        return replace(options, describe=replace(options.describe, axis="pca", clamp_radii=False, radii="fit"),
+        return replace(options, describe=replace(options.describe, axis="pca", clamp_radii=False, radii="fit",
+                                                 median_slices=0),
                        approximate=replace(options.approximate, keep="volume", split="worst"),
                        geometry=replace(options.geometry, rings="ends"), preset="paper")  # fmt: skip
     raise ValueError(f"unknown preset {preset!r} (choose from {', '.join(PRESETS)})")
@@ -232,7 +241,9 @@ def apply_settings(options: Options, settings: dict | None) -> Options:
     )
 
 
-# approximate knobs that files written before them were built without
+# approximate knobs that files written before them were built without (no
+# describe knobs: a glb stores its parts descriptor, slices included, and
+# regenerate never slices again, so median_slices needs no entry here)
 BEFORE = {"keep": "volume", "split": "worst"}
 
 

@@ -113,3 +113,49 @@ def test_unknown_radii_rule_is_an_input_error():
     v, f = elliptic_cylinder(1.0, 1.0, 4.0)
     with pytest.raises(InputError, match="unknown rule"):
         describe(Mesh(v, f), one_part(v, f), DescribeOptions(radii="box"))
+
+
+def test_stub_under_a_slab_leaves_its_slices_alone():
+    """A flat slab (a table top) with a short stub under it (a leg's top the
+    decomposition left in the body): the slices the stub crosses keep the
+    slab's thickness and centre (the robust pass along the axis, on by
+    default); without it (the paper preset) they hang down to the stub."""
+    rng = np.random.default_rng(0)
+    n = 40000
+    # slab 10 x 4 x 0.2, its surface sampled by area (the sides are thin)
+    x, y, side = rng.random(n) * 10, rng.random(n) * 4 - 2, rng.random(n) < 0.5
+    slab = np.column_stack([x, y, np.where(side, 0.1, -0.1)])
+    # a stub 0.6 x 0.6 across, 1.2 deep, under x in [4.2, 4.8]
+    m = 6000
+    t, depth = rng.random(m) * 2.4, rng.random(m) * 1.2
+    face = (t // 0.6).astype(int)
+    u = t % 0.6
+    sx = np.choose(face, [u, np.full(m, 0.6), 0.6 - u, np.zeros(m)]) + 4.2
+    sy = np.choose(face, [np.zeros(m), u, np.full(m, 0.6), 0.6 - u]) - 0.3
+    stub = np.column_stack([sx, sy, -0.1 - depth])
+    pts = np.vstack([slab, stub])
+    on = DescribeOptions()
+    assert on.median_slices > 0
+    c, r, _ = measure_slices(pts, 0, 10, 50, on)
+    np.testing.assert_allclose(r[:, 1], 0.1, rtol=0.05)  # every slice as thick as the slab
+    np.testing.assert_allclose(c[:, 1], 0.0, atol=0.01)
+    np.testing.assert_allclose(r[:, 0], 2.0, rtol=0.05)
+    c0, r0, _ = measure_slices(pts, 0, 10, 50, DescribeOptions(median_slices=0))
+    under = slice(21, 24)  # the slices the stub crosses
+    assert (r0[under, 1] > 0.3).all() and (c0[under, 1] < -0.2).all()
+
+
+def test_robust_pass_keeps_a_taper_and_the_paper_preset_turns_it_off():
+    from gltf_thumbs.options import Options, with_preset
+
+    rng = np.random.default_rng(2)
+    x = rng.random(20000) * 10
+    t = rng.random(20000) * 2 * np.pi
+    rad = 0.5 + 0.15 * x  # a cone: every slice's radius differs from its neighbours'
+    pts = np.column_stack([x, rad * np.cos(t), 0.5 * rad * np.sin(t)])
+    _, r, _ = measure_slices(pts, 0, 10, 40)
+    _, r0, _ = measure_slices(pts, 0, 10, 40, DescribeOptions(median_slices=0))
+    np.testing.assert_allclose(r, r0, rtol=0.01)
+    assert with_preset(Options(), "paper").describe.median_slices == 0
+    paper_then_default = with_preset(with_preset(Options(), "paper"), "default")
+    assert paper_then_default.describe.median_slices == DescribeOptions().median_slices
