@@ -331,6 +331,12 @@ def test_compact_page_shows_details_on_hover(library, browser):
     page.mouse.move(1, 1)
     page.evaluate("document.activeElement.blur()")
     assert not more.is_visible()
+    # no hover on a touch screen: a tap (here a click, then the pointer away) on the
+    # caption focuses it, and the box stays open while it has focus
+    cell.locator(".gt-name").click()
+    page.mouse.move(1, 1)
+    assert page.evaluate("document.activeElement.classList.contains('gt-meta')")
+    assert more.is_visible()
     changed = float(np.mean(np.any(np.abs(_shot(page, 0) - a) > 24, axis=2)))
     assert changed > 0.005, f"switching to {coarse} changed {changed:.2%} of the pixels"
     assert errors == [] and dialogs == [], (errors, dialogs)

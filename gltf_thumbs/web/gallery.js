@@ -172,6 +172,9 @@
     }
     cell.appendChild(view);
     const cap = el("figcaption", "gt-meta");
+    // --compact: the details box shows on hover or focus; a focusable caption lets a tap
+    // (touch screens have no hover) or Tab open it
+    if (document.body.classList.contains("gt-compact")) cap.tabIndex = 0;
     const name = el("div", "gt-name", m.name);
     name.title = m.name;
     cap.appendChild(name);
