@@ -249,7 +249,8 @@ def inspect(
             f"  no parts descriptor (a --split file: geometry and its LOD's descriptor only); default scene: {info['default_scene']}"
         )
     for lod in info["lods"]:
-        dropped = f", dropped {len(lod['parts_dropped'])} parts" if lod["parts_dropped"] else ""
+        n_dropped = len(lod["parts_dropped"])
+        dropped = f", dropped {n_dropped} part{'s' * (n_dropped != 1)}" if n_dropped else ""
         typer.echo(
             f"  {lod['name']}: {lod['cylinders']} d-cylinders, {len(lod['parts_kept'])} parts{dropped}, "
             f"{lod['vertices']} vertices, {lod['triangles']} triangles, {lod['geometry_bytes']} geometry bytes, "
