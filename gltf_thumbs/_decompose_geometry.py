@@ -244,6 +244,15 @@ def smooth(pg: dict, x: np.ndarray, steps: int) -> np.ndarray:
 # patches: a geodesic Voronoi partition of the faces into small regions
 
 
+def face_concavity(g: Geo) -> np.ndarray:
+    """(e,) concave bend (1 - cos of the normals) across each dual edge, 0
+    where the edge is convex (the test of ``patch_graph``, per face)."""
+    na, nb = g.normal[g.fa], g.normal[g.fb]
+    bend = 1 - np.einsum("ij,ij->i", na, nb).clip(-1, 1)
+    side = np.einsum("ij,ij->i", g.centroid[g.fb] - g.centroid[g.fa], na - nb)
+    return np.where(side > 0, bend, 0.0)
+
+
 def patches(g: Geo, n_patches: int) -> tuple[np.ndarray, np.ndarray]:
     """(k,) patch of each face and (p,) seed face of each patch."""
     k = len(g.faces)
@@ -270,6 +279,72 @@ def patches(g: Geo, n_patches: int) -> tuple[np.ndarray, np.ndarray]:
     patch = lut[np.maximum(src, 0)]
     patch[src < 0] = 0
     return patch, seeds
+
+
+def split_creases(
+    g: Geo, patch: np.ndarray, seeds: np.ndarray, tau: float, min_frac: float, bend: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Split patches that straddle a concave crease: the faces of a patch
+    fall into the pieces left when its dual edges bending more than ``tau``
+    (1 - cos, concave) are cut; every piece of at least ``min_frac`` x the
+    mean patch area becomes a patch (seed: its face nearest its centroid),
+    smaller pieces stay with the patch's largest piece."""
+    k = len(g.faces)
+    kc = face_concavity(g)
+    same = patch[g.fa] == patch[g.fb]
+    keep = same & (kc <= tau)
+    if keep.sum() == same.sum():
+        return patch, seeds
+    adj = coo_matrix((np.ones(keep.sum()), (g.fa[keep], g.fb[keep])), shape=(k, k))
+    nc, comp = connected_components(adj, directed=False)
+    carea = np.bincount(comp, weights=g.area, minlength=nc)
+    cpatch = np.zeros(nc, np.int64)
+    cpatch[comp] = patch
+    npch = int(patch.max()) + 1
+    # the largest piece of each patch keeps the patch's id
+    order = np.lexsort((-carea, cpatch))
+    first = np.r_[True, cpatch[order][1:] != cpatch[order][:-1]]
+    big = carea >= min_frac * g.total_area / npch
+    new = np.full(nc, -1, np.int64)
+    new[order[first]] = cpatch[order[first]]
+    extra = np.flatnonzero(big & (new < 0))
+    if bend > 0 and extra.size:
+        # a crease of the surface, not of its noise: the piece faces away
+        # from the patch's largest piece
+        cn = np.stack(
+            [np.bincount(comp, weights=g.area * g.normal[:, i], minlength=nc) for i in range(3)], 1
+        )
+        cn /= np.maximum(np.linalg.norm(cn, axis=1), 1e-300)[:, None]
+        main = np.zeros(npch, np.int64)
+        main[cpatch[order[first]]] = order[first]
+        cosb = np.einsum("ij,ij->i", cn[extra], cn[main[cpatch[extra]]])
+        extra = extra[1 - cosb > bend]
+    if extra.size == 0:
+        return patch, seeds
+    new[extra] = npch + np.arange(extra.size)
+    rest = new < 0
+    new[rest] = cpatch[rest]
+    out = new[comp]
+    # seed of each new patch: its face nearest the piece's centroid
+    cen = (
+        np.stack(
+            [np.bincount(comp, weights=g.area * g.centroid[:, i], minlength=nc) for i in range(3)],
+            1,
+        )
+        / np.maximum(carea, 1e-300)[:, None]
+    )
+    f = np.flatnonzero(np.isin(comp, extra))
+    d = np.linalg.norm(g.centroid[f] - cen[comp[f]], axis=1)
+    o = np.lexsort((d, comp[f]))
+    fs = f[o]
+    firstf = np.r_[True, comp[fs][1:] != comp[fs][:-1]]
+    pick = fs[firstf]  # one face per extra piece, in increasing comp order
+    new_seeds = np.empty(npch + extra.size, np.int64)
+    new_seeds[:npch] = seeds
+    new_seeds[new[comp[pick]]] = pick
+    # a patch whose seed fell into a split-off piece keeps it (seeds only
+    # place the thickness probes)
+    return out, new_seeds
 
 
 def patch_graph(g: Geo, patch: np.ndarray, seeds: np.ndarray, o: DecomposeOptions):

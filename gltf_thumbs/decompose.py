@@ -26,6 +26,20 @@ Method ("concave-merge"), in the order the steps run:
 2. ``patches``: ~700 geodesic Voronoi patches (one multi-source Dijkstra on
    the dual graph from one seed face per voxel, at least one per piece).
    Every later step works on patches, so its cost barely grows with faces.
+   Then, opt-in (``split_tau=0.08``; off by default, see "Patches split
+   along concave creases" below), ``split_creases``: a patch that straddles
+   a concave crease is split along it: cut its dual edges bending more than 0.08 (1 - cos of
+   the face normals, concave only; 23 deg), and every piece left of at
+   least 0.2 x the mean patch area whose mean normal turns more than 0.4
+   (53 deg) from the patch's largest piece becomes a patch (0-54 more
+   patches, 21 of the 38 PSB models touched; the table 142: 740 -> 750,
+   at its legs). Without it a patch across
+   the joint of a leg and a table top has a normal half way between, so
+   the boundaries on both sides of it look flat, one of them is cheap to
+   cross, and the small-region discount does the rest: the first pass
+   joined 3 of 142's 8 legs (and half a fourth) to the top. The bend test
+   keeps most of a detailed surface's small creases from cutting patches
+   (the bust 302: 129 pieces without it, 54 with it).
 3. Thickness per patch: shrinking-ball medial radius (Ma et al. 2012, a
    stand-in for the shape diameter function without ray casting), then a
    2-step max filter (the medial radius drops to 0 at convex edges where the
@@ -138,6 +152,56 @@ scores higher IoU, so only rows of one run compare.
     no refinement, area 0.01), same run    0.121  fourleg 0.241  0.808 / 0.899 / 0.919
   ... now (defaults)                       0.118  fourleg 0.240  0.823 / 0.903 / 0.921
 
+Patches split along concave creases (step 2, issue "legs in the table
+top"), one ``--joint`` run each block (A = the defaults of the time):
+
+  candidate                                RI     worst cat.     IoU 7 / 20 / 50
+  no split (base, previous defaults)       0.118  fourleg 0.240  0.825 / 0.908 / 0.925
+  split 0.08, bend 0.4 (the opt-in values) 0.113  hand 0.238     0.826 / 0.910 / 0.928
+    (fourleg 0.236, table 0.173 -> 0.131; 142: 0.257 -> 0.178, 8
+    legs as parts, one of them half; _quality_ab worst part 0.0357 /
+    0.0087 / 0.0077 -> 0.0365 / 0.0082 / 0.0073; time median +11%)
+  split 0.06 / 0.07, bend 0.4              0.113 / 0.114 (fourleg 0.236-0.237)  0.822-0.823 / 0.910 / 0.928
+  split 0.07, bend 0.2 / 0.3               0.112 / 0.118 (fourleg 0.244 / 0.247)  0.827 / 0.911 / 0.930, 0.826 / 0.910 / 0.928
+  split 0.1, bend 0.2                      0.116  bust 0.285     0.826 / 0.911 / 0.930
+  split 0.07 / 0.1, no bend test           0.112 / 0.116 (fourleg 0.270 / 0.275)  0.818-0.821 / 0.908-0.910 / 0.928-0.929
+  split 0.08, no bend test (final run)     0.116  fourleg 0.290  0.820 / 0.909 / 0.928
+
+The patch layout alone moves single models by 0.1-0.2 (see Sensitivity),
+so every candidate was also scored at 600 / 650 / 700 / 750 / 800 patches
+(RI only, mean of the five): no split 0.1197 (fourleg 0.269, table 0.152,
+142 0.211); the default 0.1184 (fourleg 0.279, table 0.139, 142 0.186).
+The tables, bearings, armadillos gain at every layout; the fourleg mean
+over layouts loses 0.01 (the horse 382 +0.02: its joints are not creases
+at face scale, humans' leg boundaries on 381/382 bend 5 deg at the
+median, as inside), so the 700-patch fourleg gain is luck of the layout.
+Not the default (lead, after looking at the golden images it regenerates):
+the bundled figure loses a 0.8% part and its left leg takes a strip of the
+torso's side up to the arm (visible at LOD 50 in two of the four views),
+the generated quadruped's legs swap colours, and the fourleg mean over
+layouts is worse; the gain elsewhere is +0.001 / 0.002 / 0.003 IoU. Turn
+it on with ``decompose.split_tau=0.08`` (bench/_quality_ab.py,
+bench_decompose.py --joint) when a change of the first pass or the patch
+layout keeps the figure's legs out of its torso.
+Rejected (RI at 700 patches, then the five-layout mean; base 0.118 / 0.1197):
+  Dijkstra of the patches slowed across concave face edges, weight x (1 +
+    c (1 - cos)), c 1 / 2 / 3 / 4 / 5 / 10 / 30: 0.113 / 0.116 / 0.114 /
+    0.113 / 0.133 / 0.141 / 0.142 (c 3: five-layout 0.1198, fourleg 0.291);
+    with a threshold 0.03-0.2: 0.123-0.128 at 5 layouts; additive, c patch
+    spacings per radian, c 0.5 / 1 / 2 / 4: 0.124 / 0.113 / 0.124 / 0.138
+    (c 1: 0.1249 at 5 layouts, chair 0.115); on normals smoothed over 3 / 8
+    rings of faces: 0.120-0.142. Every patch moves, so every model moves.
+  first-pass concavity blended with the face-level concavity along the
+    boundary, 0.1 / 0.2 / 0.3 / 0.6: 5-layout 0.1210 / 0.1187 / 0.1233, at
+    700 0.1185 (0.3), 0.147 (0.6); with the crease Dijkstra: 0.118-0.130.
+  first-pass cost (1 - l) mean + l max concavity over the boundary's patch
+    pairs, l 0.1 / 0.3 / 0.6 / 1: 0.1235 (5 layouts) / 0.136 / 0.127 / 0.142.
+  no small-region discount where the boundary's mean concavity is over
+    0.1 / 0.2 / 0.3: 0.120 (fourleg 0.283) / 0.118 / 0.118: 142 unchanged
+    (its joints' patch-level concavity is low because the patches straddle).
+  crease split (0.07, bend 0.4) with pieces of 0.1 / 0.3 x the mean
+    patch: 0.119 / 0.118 at 700 (fourleg 0.263 / 0.277).
+
 Sensitivity: at w_thick 0.05 the neighbouring settings score 0.116-0.125
 (700, 1000, 1500 patches: 0.121, 0.124, 0.116); the patch layout moves the
 mean by about 0.01 (one merge decision can flip a model's error by 0.2):
@@ -182,6 +246,7 @@ from ._decompose_geometry import (
     refine,
     smooth,
     span_vote,
+    split_creases,
 )
 from ._decompose_merge import merge_parts, merge_patches, merge_tubes
 from .options import DecomposeOptions
@@ -214,6 +279,8 @@ def decompose(mesh: Mesh, options: DecomposeOptions = DecomposeOptions()) -> Dec
             g = prepare(Mesh(sub[0], sub[1], mesh.source))
             parent = sub[2][g.keep]
     patch, seeds = patches(g, o.n_patches)
+    if o.split_tau > 0:
+        patch, seeds = split_creases(g, patch, seeds, o.split_tau, o.split_frac, o.split_bend)
     pg = patch_graph(g, patch, seeds, o)
     r = medial_radius(g, seeds, rmax=o.max_radius * g.diag, iters=o.ball_iters)
     r = dilate(pg, r, o.dilate_steps)

@@ -38,6 +38,17 @@ class DecomposeOptions:
     # faces are grouped into about this many geodesic patches first (700: see
     # decompose.py, 600-1500 measured)
     n_patches: int = 700
+    # patches straddling a concave crease (a table leg under its top) are
+    # split along it: the pieces left when the patch's dual edges bending
+    # more than split_tau (1 - cos, concave) are cut, each of at least
+    # split_frac x the mean patch area and facing more than split_bend
+    # (1 - cos of the mean normals) away from the patch's largest piece,
+    # become patches (decompose.py step 2; split_tau 0 = off, the default:
+    # 0.08 is measured better on RI and IoU but worse on the fourleg mean
+    # over patch layouts and on the bundled figure, see decompose.py)
+    split_tau: float = 0.0
+    split_frac: float = 0.2
+    split_bend: float = 0.4
     # low-poly models (faces with an edge longer than refine_edge x the patch
     # spacing sqrt(area / n_patches) hold at least refine_share of the area):
     # such edges are split first, up to refine_max_faces faces (a face

@@ -234,6 +234,38 @@ def test_tapered_tentacles_are_one_part_each():
     assert min(part_purity(off.face_labels, owner, k)[0] for k in range(1, 6)) < 0.8
 
 
+def sd_box(p, c, h):
+    q = np.abs(p - np.asarray(c, float)) - np.asarray(h, float)
+    return np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(axis=-1), 0)
+
+
+def table_with_eight_legs():
+    """A thin slab with eight thin legs under it (the PSB table 142's
+    layout): each leg meets the slab at a sharp concave crease."""
+    parts = [lambda p: sd_box(p, (0, 0, 0), (1.8, 0.7, 0.05))]
+    for x in np.linspace(-1.6, 1.6, 4):
+        for y in (-0.5, 0.5):
+            parts.append(lambda p, x=x, y=y: sd_capsule(p, (x, y, 0), (x, y, -0.6), 0.05))
+    return surface_nets(parts, (-1.9, -0.8, -0.75), (1.9, 0.8, 0.15), 0.03)
+
+
+def test_patches_do_not_straddle_a_leg_joint():
+    """With split_tau (opt-in), patches that straddle the crease where a leg
+    meets the table top are split along it, so every leg is its own part up to the
+    joint; without the split (split_tau=0) the patches across the joints
+    give a ring of each leg to the top, or of the top to the leg, and no leg
+    is 90% pure."""
+    v, f, owner = table_with_eight_legs()
+    mesh = Mesh(v, f, "table")
+    d = decompose(mesh, DecomposeOptions(split_tau=0.08))  # opt-in (see decompose.py)
+    check_contract(mesh, d)
+    legs = [part_purity(d.face_labels, owner, k) for k in range(1, 9)]
+    assert all(share > 0.9 and label != 0 for share, label in legs), legs
+    assert len({label for _, label in legs}) == 8
+    off = decompose(mesh)  # the default: no split
+    assert sum(part_purity(off.face_labels, owner, k)[0] > 0.9 for k in range(1, 9)) <= 2
+
+
 def test_low_poly_legs_are_not_swallowed():
     """A low-poly quadruped (a union of 32-sided cylinders, faces as long as
     the body): its long faces are split before the patches are laid out, so
