@@ -244,13 +244,18 @@ def smooth(pg: dict, x: np.ndarray, steps: int) -> np.ndarray:
 # patches: a geodesic Voronoi partition of the faces into small regions
 
 
-def face_concavity(g: Geo) -> np.ndarray:
-    """(e,) concave bend (1 - cos of the normals) across each dual edge, 0
-    where the edge is convex (the test of ``patch_graph``, per face)."""
-    na, nb = g.normal[g.fa], g.normal[g.fb]
+def concavity(na, nb, ca, cb, convex_weight: float = 0.0) -> np.ndarray:
+    """Bend (1 - cos of the normals ``na``, ``nb``) between elements with
+    centroids ``ca``, ``cb``; where they meet convexly, ``convex_weight`` x it."""
     bend = 1 - np.einsum("ij,ij->i", na, nb).clip(-1, 1)
-    side = np.einsum("ij,ij->i", g.centroid[g.fb] - g.centroid[g.fa], na - nb)
-    return np.where(side > 0, bend, 0.0)
+    side = np.einsum("ij,ij->i", cb - ca, na - nb)
+    return np.where(side > 0, bend, convex_weight * bend)
+
+
+def face_concavity(g: Geo) -> np.ndarray:
+    """(e,) concave bend across each dual edge, 0 where the edge is convex
+    (the test of ``patch_graph``, per face)."""
+    return concavity(g.normal[g.fa], g.normal[g.fb], g.centroid[g.fa], g.centroid[g.fb])
 
 
 def patches(g: Geo, n_patches: int) -> tuple[np.ndarray, np.ndarray]:
@@ -374,10 +379,7 @@ def patch_graph(g: Geo, patch: np.ndarray, seeds: np.ndarray, o: DecomposeOption
     uk, inv = np.unique(key, return_inverse=True)
     L = np.bincount(inv, weights=g.elen[cross])
     ea, eb = uk // npch, uk % npch
-    cosang = np.einsum("ij,ij->i", nrm[ea], nrm[eb]).clip(-1, 1)
-    side = np.einsum("ij,ij->i", cen[eb] - cen[ea], nrm[ea] - nrm[eb])
-    bend = 1 - cosang
-    kappa = np.where(side > 0, bend, o.convex_weight * bend)
+    kappa = concavity(nrm[ea], nrm[eb], cen[ea], cen[eb], o.convex_weight)
     return dict(area=area, nrm=nrm, cen=cen, ea=ea, eb=eb, L=L, kappa=kappa)
 
 

@@ -247,7 +247,7 @@ def apply_settings(options: Options, settings: dict | None) -> Options:
         approximate=merge(
             options.approximate,
             {**BEFORE, **settings["approximate"]} if "approximate" in settings else None,
-        ),  # fmt: skip
+        ),
         geometry=merge(options.geometry, settings.get("geometry")),
     )
 
