@@ -67,7 +67,7 @@ bench-render: setup ## time a 12-frame 256 px turntable of 50-cylinder thumbnail
 bench-gallery: setup ## time 10/50/100 turnable thumbnails on one gallery page in headless Chromium, and its memory
 	$(PY) bench/bench_gallery.py
 
-vendor-three: setup ## rebuild gltf_thumbs/web/vendor/three.bundle.js from the pinned npm three
+vendor-three: setup ## rebuild gltf_thumbs/gallery/web/vendor/three.bundle.js from the pinned npm three
 	bash scripts/vendor_three.sh
 
 .PHONY: profile-gallery

@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _quality_metrics as qm  # noqa: E402
 from bench_quality import LODS, thumbnail_mesh  # noqa: E402
 
-from gltf_thumbs.glb import glb_bytes  # noqa: E402
+from gltf_thumbs.gltf.glb import glb_bytes  # noqa: E402
 from gltf_thumbs.options import Options, with_preset  # noqa: E402
 from gltf_thumbs.pipeline import convert  # noqa: E402
 

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from gltf_thumbs.glb import pack_glb
+from gltf_thumbs.gltf.glb import pack_glb
 
 ROOT = Path(__file__).resolve().parents[1]
 GLTFPACK = ROOT / "tools" / "node_modules" / "gltfpack" / "cli.js"

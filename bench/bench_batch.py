@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from gltf_thumbs.batch import run_batch  # noqa: E402
+from gltf_thumbs.batch.coordinator import run_batch  # noqa: E402
 from gltf_thumbs.options import Options  # noqa: E402
 
 

@@ -36,7 +36,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gltf_thumbs.decompose import decompose  # noqa: E402
+from gltf_thumbs.stages.decompose.core import decompose  # noqa: E402
 from gltf_thumbs.options import DecomposeOptions  # noqa: E402
 from gltf_thumbs.types import Mesh  # noqa: E402
 
@@ -64,7 +64,7 @@ def rand_index_error(a: np.ndarray, b: np.ndarray) -> float:
 
 def load_mesh(path: Path) -> Mesh:
     try:
-        from gltf_thumbs.load import load_mesh as project_load  # type: ignore
+        from gltf_thumbs.stages.load import load_mesh as project_load  # type: ignore
 
         return project_load(path)
     except ImportError:
@@ -129,7 +129,7 @@ def thumbs_table(entries, corpus: Path, variants: list[tuple[str, DecomposeOptio
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import _quality_metrics as qm
 
-    from gltf_thumbs.geometry import strip_to_triangles
+    from gltf_thumbs.stages.geometry import strip_to_triangles
     from gltf_thumbs.options import Options
     from gltf_thumbs.pipeline import convert
 

@@ -108,7 +108,7 @@ FIT_CELL = 115  # --cell of the compact page for realistic windows: 15 x 7 cells
 def write_pages(d: Path) -> None:
     """The bench's two pages of one library: index.html (--cell 150, the 'tall' window) and
     fit.html (--compact --cell FIT_CELL, for realistic windows such as 1920x1080)."""
-    from gltf_thumbs.gallery import GalleryOptions, build_gallery
+    from gltf_thumbs.gallery.page import GalleryOptions, build_gallery
 
     for name in ("index", "fit"):
         shutil.rmtree(d / f"{name}_files", ignore_errors=True)
@@ -168,9 +168,9 @@ def write_turntable(glb: Path, out: Path) -> None:
     """The default LOD's 12 frames (frame_NN.png), poster.png and poster.json, as the renderer lays them out."""
     from PIL import Image
 
-    from gltf_thumbs.gallery import GalleryOptions, _render_turntable
-    from gltf_thumbs.inspect import summary
-    from gltf_thumbs.render_2d import choose_poster
+    from gltf_thumbs.gallery.page import GalleryOptions, _render_turntable
+    from gltf_thumbs.gltf.summary import summary
+    from gltf_thumbs.renderer.fallbacks import choose_poster
 
     frames = _render_turntable(glb, GalleryOptions())
     lod = summary(glb)["default_scene"]

@@ -60,15 +60,14 @@ def main() -> None:
     ap.add_argument("--backend", default=os.environ.get("PYOPENGL_PLATFORM", "osmesa"))
     args = ap.parse_args()
     t0 = time.perf_counter()
-    from gltf_thumbs import render_backend
-
+    from gltf_thumbs.renderer import backend as render_backend
     render_backend.choose(args.backend)
     import pyrender  # noqa: F401
 
     t_import = time.perf_counter() - t0
-    from gltf_thumbs.render import render
-    from gltf_thumbs.render_2d import write_fallbacks
-    from gltf_thumbs.render_load import _read_gltf_json, load_model
+    from gltf_thumbs.renderer import render
+    from gltf_thumbs.renderer.fallbacks import write_fallbacks
+    from gltf_thumbs.renderer.model import _read_gltf_json, load_model
 
     print(f"backend {args.backend}, {args.frames} frames of {args.size} px, LOD {args.lod}, "
           f"median of {args.repeat}; pyrender import {t_import:.2f} s (once per process)")  # fmt: skip

@@ -51,9 +51,9 @@ def main() -> None:
     from PIL import Image
 
     from gltf_thumbs.pipeline import convert
-    from gltf_thumbs.render import RenderOptions, render_model
-    from gltf_thumbs.render_2d import write_fallbacks
-    from gltf_thumbs.render_load import load_model
+    from gltf_thumbs.renderer import RenderOptions, render_model
+    from gltf_thumbs.renderer.fallbacks import write_fallbacks
+    from gltf_thumbs.renderer import load_model
 
     corpus = Path(args.corpus)
     models = {m: MODELS.get(m, "+y") for m in args.models} if args.models else MODELS

@@ -6,11 +6,9 @@ Python API (see README.md):
     result = gltf_thumbs.convert("model.obj", "model.glb", lods=(7, 20, 50))
     images = gltf_thumbs.render("model.glb", lod=20)
 
-Stage functions live in their modules (``gltf_thumbs.decompose.decompose``,
-``gltf_thumbs.describe.describe``, ``gltf_thumbs.approximate.approximate``:
-a package attribute cannot be both the function and the submodule);
-``load_mesh``, ``build_geometry``, ``write_glb`` and ``read_glb`` are also
-here. Options are in ``gltf_thumbs.options``.
+The stage functions are here too (``gltf_thumbs.decompose(mesh, options)``
+and so on; their modules are in ``gltf_thumbs.stages``). Options are in
+``gltf_thumbs.options``.
 """
 
 __version__ = "0.1.0"
@@ -18,12 +16,15 @@ __version__ = "0.1.0"
 _LAZY = {
     "convert": "pipeline",
     "regenerate": "pipeline",
-    "parse_lods": "pipeline",
-    "load_mesh": "load",
-    "build_geometry": "geometry",
-    "write_glb": "glb",
-    "read_glb": "glb",
-    "render": "render",
+    "parse_lods": "options",
+    "load_mesh": "stages.load",
+    "decompose": "stages.decompose",
+    "describe": "stages.describe",
+    "approximate": "stages.approximate",
+    "build_geometry": "stages.geometry",
+    "write_glb": "gltf.glb",
+    "read_glb": "gltf.glb",
+    "render": "renderer",
     "Options": "options",
     "InputError": "errors",
 }

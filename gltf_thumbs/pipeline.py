@@ -13,13 +13,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import descriptor as codec
-from .approximate import approximate
-from .decompose import decompose
-from .describe import describe
-from .geometry import build_geometry
-from .glb import glb_bytes, read_glb, write_atomic
-from .load import load_mesh
+from .gltf import codec
+from .stages.approximate import approximate
+from .stages.decompose.core import decompose
+from .stages.describe import describe
+from .stages.geometry import build_geometry
+from .gltf.glb import glb_bytes, read_glb, write_atomic
+from .stages.load import load_mesh
 from .options import DEFAULT_LODS, EXTRAS_KEY, Options, apply_settings, parse_lods, settings_of  # noqa: F401 (parse_lods: API)
 from .types import Decomposition, Geometry, Mesh, PartsDescriptor
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Rebuild gltf_thumbs/web/vendor/three.bundle.js from the pinned npm `three`
+# Rebuild gltf_thumbs/gallery/web/vendor/three.bundle.js from the pinned npm `three`
 # (tools/package.json; installed by `make setup`) with the pinned esbuild.
 #
 # Why a bundle: the gallery page must work from file://, where Chromium
@@ -13,7 +13,7 @@
 # Usage: scripts/vendor_three.sh [OUT]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-OUT=${1:-gltf_thumbs/web/vendor/three.bundle.js}
+OUT=${1:-gltf_thumbs/gallery/web/vendor/three.bundle.js}
 T=tools/node_modules
 if [ ! -f "$T/three/package.json" ] || [ ! -x "$T/.bin/esbuild" ]; then
   echo "vendor_three: run make setup first (npm three, esbuild)" >&2

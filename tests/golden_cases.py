@@ -52,13 +52,13 @@ LODS = (7, 20, 50)
 
 
 def views():
-    from gltf_thumbs.render import turntable_views
+    from gltf_thumbs.renderer import turntable_views
 
     return turntable_views(4, 20.0, 30.0)  # azimuths 30, 120, 210, 300
 
 
 def options():
-    from gltf_thumbs.render import RenderOptions
+    from gltf_thumbs.renderer import RenderOptions
 
     return RenderOptions(size=SIZE, backend=os.environ.get("PYOPENGL_PLATFORM", "osmesa"))
 
@@ -99,8 +99,8 @@ def build(case: Case, folder: Path) -> Path:
 
 def render_sheets(glb: Path, model=None) -> dict[str, np.ndarray]:
     """LOD name -> (SIZE, 4 * SIZE, 3) uint8, views side by side."""
-    from gltf_thumbs.render import render_model
-    from gltf_thumbs.render_load import load_model
+    from gltf_thumbs.renderer import render_model
+    from gltf_thumbs.renderer import load_model
 
     model = model or load_model(glb)
     return {

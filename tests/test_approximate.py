@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gltf_thumbs import descriptor as codec
-from gltf_thumbs.approximate import approximate, ellipse_perimeter, slice_errors, split_errors
-from gltf_thumbs.decompose import decompose
-from gltf_thumbs.describe import describe
+from gltf_thumbs.gltf import codec
+from gltf_thumbs.stages.approximate import approximate, ellipse_perimeter, slice_errors, split_errors
+from gltf_thumbs.stages.decompose.core import decompose
+from gltf_thumbs.stages.describe import describe
 from gltf_thumbs.errors import InputError
-from gltf_thumbs.load import load_mesh
+from gltf_thumbs.stages.load import load_mesh
 from gltf_thumbs.options import ApproximateOptions
 from gltf_thumbs.types import Part, PartsDescriptor
 
@@ -39,7 +39,7 @@ def test_budget_is_a_limit(figure_descriptor):
 
 
 def test_dropped_parts_are_the_smallest(figure_descriptor):
-    from gltf_thumbs.approximate import part_volume
+    from gltf_thumbs.stages.approximate import part_volume
 
     n = len(figure_descriptor.parts)
     t = approximate(figure_descriptor, n - 2, ApproximateOptions(keep="volume"))

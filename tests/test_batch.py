@@ -22,11 +22,11 @@ import numpy as np
 import pytest
 from helpers import assert_valid, corpus_or_skip, elliptic_cylinder, write_obj
 
-from gltf_thumbs import batch
-from gltf_thumbs.batch_worker import _STAGE_HOOKS, convert_job
+from gltf_thumbs.batch import coordinator as batch
+from gltf_thumbs.batch.worker import _STAGE_HOOKS, convert_job
 from gltf_thumbs.errors import InputError
-from gltf_thumbs.glb import read_glb
-from gltf_thumbs.index import Index
+from gltf_thumbs.gltf.glb import read_glb
+from gltf_thumbs.batch.index import Index
 from gltf_thumbs.options import Options
 
 TESTS = Path(__file__).resolve().parent
@@ -80,7 +80,7 @@ def library(tmp_path_factory, figure_obj) -> Path:
 
 
 def test_extensions_are_the_formats_load_reads():
-    from gltf_thumbs.load import FORMATS
+    from gltf_thumbs.stages.load import FORMATS
 
     assert set(batch.EXTENSIONS) == set(FORMATS)
 
@@ -89,8 +89,8 @@ def test_extensions_are_the_formats_load_reads():
                                   ("50, 7,7", True, 8, "1,0,0", "paper", True),
                                   ("3", False, 3, "0.2,0.3,0.5", None, False)])  # fmt: skip
 def test_batch_options_equal_cli_options(args):
-    from gltf_thumbs.batch_cli import build_options
-    from gltf_thumbs.cli import build_options as cli_build
+    from gltf_thumbs.cli.batch import build_options
+    from gltf_thumbs.cli.app import build_options as cli_build
 
     assert build_options(*args) == cli_build(*args)
 
@@ -99,8 +99,8 @@ def test_batch_options_equal_cli_options(args):
                                   ("70000", False, 12, None), ("7", False, 2, None),
                                   ("7", False, 12, "1,2"), ("7", False, None, None, "nope")])  # fmt: skip
 def test_batch_options_refuse_what_cli_refuses(args):
-    from gltf_thumbs.batch_cli import build_options
-    from gltf_thumbs.cli import build_options as cli_build
+    from gltf_thumbs.cli.batch import build_options
+    from gltf_thumbs.cli.app import build_options as cli_build
 
     with pytest.raises(InputError) as ours:
         build_options(*args)
@@ -288,7 +288,6 @@ def faulty_job(payload: dict) -> dict:
     name = Path(payload["source"]).stem
     if name == "hang":
         from gltf_thumbs import pipeline
-
         pipeline.load_mesh(payload["source"])  # reports stage 'load' to the parent, then hangs
         time.sleep(3600)
     if name == "crash":

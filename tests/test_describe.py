@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from helpers import elliptic_cylinder
 
-from gltf_thumbs.describe import describe, measure_slices, pca_frame, sample_surface
+from gltf_thumbs.stages.describe import describe, measure_slices, pca_frame, sample_surface
 from gltf_thumbs.options import DescribeOptions
 from gltf_thumbs.types import Decomposition, Mesh
 
@@ -56,8 +56,8 @@ def test_pca_frame_is_right_handed_and_ordered():
 
 
 def test_same_input_same_output(figure_obj):
-    from gltf_thumbs.decompose import decompose
-    from gltf_thumbs.load import load_mesh
+    from gltf_thumbs.stages.decompose.core import decompose
+    from gltf_thumbs.stages.load import load_mesh
 
     mesh = load_mesh(figure_obj)
     dec = decompose(mesh)

@@ -159,8 +159,8 @@ def _save(name: str, *images: np.ndarray) -> Path:
 
 
 def _pyrender_mask(glb: Path, lod: str, az: float, el: float, size: int) -> np.ndarray:
-    from gltf_thumbs.render import RenderOptions, View, render_views
-    from gltf_thumbs.render_load import load_model
+    from gltf_thumbs.renderer import RenderOptions, View, render_views
+    from gltf_thumbs.renderer import load_model
 
     model = load_model(glb)
     opts = dataclasses.replace(RenderOptions(), size=size)
@@ -614,7 +614,7 @@ def test_plain_webgl_matches_three(compare_models, browser, tmp_path):
     """
     import base64
 
-    web = (ROOT / "gltf_thumbs" / "web").as_uri()
+    web = (ROOT / "gltf_thumbs" / "gallery" / "web").as_uri()
     page_path = tmp_path / "compare.html"
     page_path.write_text(COMPARE_HTML.format(s=256, web=web))
     worst = [1.0, 0.0, 0.0]
@@ -622,7 +622,7 @@ def test_plain_webgl_matches_three(compare_models, browser, tmp_path):
     errors = chromium.watch_console(page)
     page.goto(page_path.as_uri())
     for glb in compare_models:
-        from gltf_thumbs.inspect import summary
+        from gltf_thumbs.gltf.summary import summary
 
         lods = [lod["name"] for lod in summary(glb)["lods"]]
         shots = [[lod, az, 20.0, az] for lod in lods for az in (30.0, 150.0)]

@@ -81,8 +81,8 @@ def test_golden(built, case):
 
 def test_tiny_camera_turn_passes(built):
     """Every vertex moves on screen by a fraction of a pixel: the edge rim only."""
-    from gltf_thumbs.render import View, render_model
-    from gltf_thumbs.render_load import load_model
+    from gltf_thumbs.renderer import View, render_model
+    from gltf_thumbs.renderer import load_model
 
     model = load_model(built["figure"])
     for lod in model.lods:
@@ -122,7 +122,7 @@ def _move_node(glb: Path, out: Path, node_name: str, offset) -> None:
     """Copy a glb with one node moved by ``offset`` in world units (edits the JSON
     chunk only). The offset is taken into the parent's frame: with quantized
     positions the LOD root node carries the dequantizing scale."""
-    from gltf_thumbs.render_load import _node_matrix
+    from gltf_thumbs.renderer.model import _node_matrix
 
     data = glb.read_bytes()
     jlen = struct.unpack_from("<I", data, 12)[0]
@@ -162,7 +162,7 @@ def references(built) -> dict[str, dict[str, np.ndarray]]:
 @pytest.mark.parametrize("case", ["figure", "cylinders"])
 def test_part_moved_by_2_percent_fails(built, references, tmp_path, case):
     """Move one limb part by 2% of the bounding-box diagonal, sideways (x), in every LOD."""
-    from gltf_thumbs.render_load import load_model
+    from gltf_thumbs.renderer import load_model
 
     model = load_model(built[case])
     step = 0.02 * float(np.linalg.norm(model.bounds[1] - model.bounds[0]))
@@ -200,11 +200,11 @@ def test_missing_cylinder_fails_converter(tmp_path):
     by more than the threshold) must fail; removals that change fewer pixels
     are d-cylinders hidden inside other parts. At least 90% must fail."""
     from gltf_thumbs.example import write_obj
-    from gltf_thumbs.geometry import build_geometry
-    from gltf_thumbs.glb import glb_bytes
+    from gltf_thumbs.stages.geometry import build_geometry
+    from gltf_thumbs.gltf.glb import glb_bytes
     from gltf_thumbs.pipeline import convert, source_info
-    from gltf_thumbs.render import render_model
-    from gltf_thumbs.render_load import load_model
+    from gltf_thumbs.renderer import render_model
+    from gltf_thumbs.renderer import load_model
 
     def sheet(glb: Path, lod: str) -> np.ndarray:
         frames = render_model(load_model(glb), lod, gc.options(), gc.views())

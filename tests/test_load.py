@@ -11,9 +11,9 @@ import pytest
 from helpers import ROOT, elliptic_cylinder, write_obj
 from typer.testing import CliRunner
 
-from gltf_thumbs.cli import app
+from gltf_thumbs.cli.app import app
 from gltf_thumbs.errors import InputError
-from gltf_thumbs.load import load_mesh
+from gltf_thumbs.stages.load import load_mesh
 
 runner = CliRunner()
 

@@ -7,9 +7,9 @@ import pytest
 from helpers import assert_valid
 from typer.testing import CliRunner
 
-from gltf_thumbs.cli import app
-from gltf_thumbs.geometry import strip_to_triangles
-from gltf_thumbs.glb import read_glb
+from gltf_thumbs.cli.app import app
+from gltf_thumbs.stages.geometry import strip_to_triangles
+from gltf_thumbs.gltf.glb import read_glb
 from gltf_thumbs.pipeline import convert, regenerate
 
 runner = CliRunner()
@@ -55,7 +55,7 @@ def test_schema(converted):
     import jsonschema
 
     schema = json.loads(
-        resources.files("gltf_thumbs").joinpath("schema/gltf_thumbs-1.0.0.schema.json").read_text()
+        resources.files("gltf_thumbs").joinpath("gltf/schema/gltf_thumbs-1.0.0.schema.json").read_text()
     )
     g = read_glb(converted).gltf
 
@@ -162,7 +162,7 @@ def test_decompose_labels(figure_obj, tmp_path):
     result = runner.invoke(app, ["decompose", str(figure_obj), "-o", str(out)])
     assert result.exit_code == 0, result.output
     labels = np.loadtxt(out, dtype=int)
-    from gltf_thumbs.load import load_mesh
+    from gltf_thumbs.stages.load import load_mesh
 
     assert len(labels) == len(load_mesh(figure_obj).faces)
     assert labels.max() >= 5  # body, head, arms, legs, tail
@@ -220,8 +220,8 @@ def test_public_api_names_are_callables():
 
     for name in ("convert", "regenerate", "load_mesh", "build_geometry", "read_glb", "render"):
         assert callable(getattr(gltf_thumbs, name)), name
-    from gltf_thumbs.approximate import approximate
-    from gltf_thumbs.decompose import decompose
-    from gltf_thumbs.describe import describe
+    from gltf_thumbs.stages.approximate import approximate
+    from gltf_thumbs.stages.decompose.core import decompose
+    from gltf_thumbs.stages.describe import describe
 
     assert callable(decompose) and callable(describe) and callable(approximate)

@@ -20,7 +20,7 @@ def glb(tmp_path_factory) -> Path:
 
 
 def test_load_every_lod_scene(glb):
-    from gltf_thumbs.render_load import load_model
+    from gltf_thumbs.renderer import load_model
 
     model = load_model(glb)
     assert [lod.name for lod in model.lods] == ["lod20", "lod7"]  # finest first
@@ -47,7 +47,7 @@ def test_trimesh_reads_only_the_default_scene(glb):
 
 def test_missing_lod_is_an_input_error(glb):
     from gltf_thumbs.errors import InputError
-    from gltf_thumbs.render_load import load_model
+    from gltf_thumbs.renderer import load_model
 
     with pytest.raises(InputError, match="no LOD 50.*lod20, lod7"):
         load_model(glb).lod(50)
@@ -60,7 +60,7 @@ def test_missing_lod_is_an_input_error(glb):
 
 
 def test_strips_and_fans():
-    from gltf_thumbs.render_load import _triangles
+    from gltf_thumbs.renderer.model import _triangles
 
     strip = np.array([0, 1, 2, 3, 3, 4, 4, 5, 6], np.uint32)  # two strips joined by degenerates
     tris = _triangles(strip, 5)
@@ -69,7 +69,7 @@ def test_strips_and_fans():
 
 
 def test_node_transforms():
-    from gltf_thumbs.render_load import _node_matrix
+    from gltf_thumbs.renderer.model import _node_matrix
 
     m = _node_matrix({"translation": [1, 2, 3], "rotation": [0, 0, np.sqrt(0.5), np.sqrt(0.5)],
                       "scale": [2, 2, 2]})  # fmt: skip
@@ -96,8 +96,8 @@ def test_render_api_arrays(glb):
 def test_framing_is_shared_and_fills_the_image(glb):
     """Every LOD gets the same camera (the box from the extras); the box stays
     inside the image at every azimuth and fills most of it at some."""
-    from gltf_thumbs.render import RenderOptions, render_model
-    from gltf_thumbs.render_load import load_model
+    from gltf_thumbs.renderer import RenderOptions, render_model
+    from gltf_thumbs.renderer import load_model
 
     model = load_model(glb)
     opts = RenderOptions(size=96, frames=8)
@@ -119,8 +119,8 @@ def test_source_uses_the_thumbnail_framing(tmp_path):
     """A source model rendered with the glb's bounds lines up with its thumbnail."""
     from dataclasses import replace
 
-    from gltf_thumbs.render import RenderOptions, render_model
-    from gltf_thumbs.render_load import load_model
+    from gltf_thumbs.renderer import RenderOptions, render_model
+    from gltf_thumbs.renderer import load_model
 
     src = tmp_path / "quad.obj"
     rm.write_obj(src, *rm.quadruped_source())
@@ -137,8 +137,8 @@ def test_source_uses_the_thumbnail_framing(tmp_path):
 
 
 def test_poster_prefers_more_parts_then_silhouette():
-    from gltf_thumbs.render import Frame, View
-    from gltf_thumbs.render_2d import choose_poster, poster_score
+    from gltf_thumbs.renderer import Frame, View
+    from gltf_thumbs.renderer.fallbacks import choose_poster, poster_score
 
     def frame(parts: int, area: int) -> Frame:
         ids = np.full((100, 100), -1, np.int16)
@@ -155,8 +155,8 @@ def test_poster_prefers_more_parts_then_silhouette():
 def test_fallbacks_from_one_call(glb, tmp_path):
     from PIL import Image
 
-    from gltf_thumbs.render import RenderOptions
-    from gltf_thumbs.render_2d import write_fallbacks
+    from gltf_thumbs.renderer import RenderOptions
+    from gltf_thumbs.renderer.fallbacks import write_fallbacks
 
     src = tmp_path / "quad.obj"
     rm.write_obj(src, *rm.quadruped_source())
@@ -170,7 +170,7 @@ def test_fallbacks_from_one_call(glb, tmp_path):
     anim = Image.open(out.animation)
     assert anim.format == "WEBP" and anim.n_frames == 4
     assert Image.open(out.compare).size == (3 * 64, 64)
-    from gltf_thumbs.render import poster
+    from gltf_thumbs.renderer import poster
 
     assert poster(glb, 7, size=48, frames=3).shape == (48, 48, 3)
     gif = write_fallbacks(glb, tmp_path / "g", lod=7, opts=opts, animation="gif")
@@ -181,7 +181,7 @@ def test_fallbacks_from_one_call(glb, tmp_path):
 def test_cli(glb, tmp_path):
     from typer.testing import CliRunner
 
-    from gltf_thumbs.cli import app
+    from gltf_thumbs.cli.app import app
 
     runner = CliRunner()
     ok = runner.invoke(app, ["render", str(glb), "-o", str(tmp_path / "o"), "--frames", "2",
@@ -200,8 +200,7 @@ def test_cli(glb, tmp_path):
 
 
 def test_backend_errors_say_what_to_install(monkeypatch):
-    from gltf_thumbs import render_backend
-
+    from gltf_thumbs.renderer import backend as render_backend
     with pytest.raises(render_backend.BackendError, match="unknown backend"):
         render_backend.choose("vulkan")
     monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
@@ -230,7 +229,7 @@ def test_quantized_glb_renders_like_the_float_one(tmp_path):
     import golden_cases as gc
 
     from gltf_thumbs.example import write_obj
-    from gltf_thumbs.glb import glb_bytes
+    from gltf_thumbs.gltf.glb import glb_bytes
     from gltf_thumbs.pipeline import convert, source_info
 
     if "quantize" not in inspect.signature(glb_bytes).parameters:

@@ -6,7 +6,7 @@ pipeline with LODs 7, 20, 50 and ``--split`` (so triangle strips, mode 5,
 shared interleaved vertices, one scene per LOD).
 
 three.js (GLTFLoader in headless Chromium, SwiftShader WebGL) loads every LOD
-scene through gltf_thumbs/web/view.js, the gallery's own view code, with the
+scene through gltf_thumbs/gallery/web/view.js, the gallery's own view code, with the
 renderer's camera and lights, and is compared with our pyrender frame of the
 same view (azimuths 30 and 150, elevation 20, 256 px, transparent background).
 Tolerance, stated: silhouette IoU >= 0.95 (alpha >= 50%), and over the pixels
@@ -42,7 +42,7 @@ import pytest
 from helpers import ROOT, assert_valid
 
 FAILURES = ROOT / "tests" / "_failures"
-WEB = ROOT / "gltf_thumbs" / "web"
+WEB = ROOT / "gltf_thumbs" / "gallery" / "web"
 IOU_MIN, MEAN_MAX, P95_MAX = 0.95, 8.0, 20.0
 AZIMUTHS, ELEVATION, SIZE = (30.0, 150.0), 20.0, 256
 
@@ -89,8 +89,8 @@ def _strip_free_copy(src: Path, dst: Path) -> Path:
     """``src`` with every triangle strip rewritten as a triangle list (pygltflib)."""
     import pygltflib as g
 
-    from gltf_thumbs.geometry import strip_to_triangles
-    from gltf_thumbs.glb import read_glb
+    from gltf_thumbs.stages.geometry import strip_to_triangles
+    from gltf_thumbs.gltf.glb import read_glb
 
     contents = read_glb(src, require_descriptor=False)
     gl = g.GLTF2().load_binary(str(src))
@@ -116,7 +116,7 @@ def _strip_free_copy(src: Path, dst: Path) -> Path:
 
 def _our_triangles(path: Path, scene: str | None = None) -> np.ndarray:
     """(n, 3, 3) float64 world-space triangles of one scene by our reader, sorted."""
-    from gltf_thumbs.render_load import load_model
+    from gltf_thumbs.renderer import load_model
 
     lod = load_model(path).lod(scene)
     tris = np.concatenate([p.positions[p.faces] for p in lod.parts]).astype(np.float64)
@@ -195,8 +195,8 @@ def _three_shots(browser, glb: Path, shots: list[tuple[str, float, float]]) -> d
 
 
 def _pyrender(glb: Path, lod: str, az: float, el: float):
-    from gltf_thumbs.render import RenderOptions, View, render_views
-    from gltf_thumbs.render_load import load_model
+    from gltf_thumbs.renderer import RenderOptions, View, render_views
+    from gltf_thumbs.renderer import load_model
 
     model = load_model(glb)
     opts = dataclasses.replace(RenderOptions(), size=SIZE, background="transparent")
@@ -239,7 +239,7 @@ def _save_failure(name: str, web: np.ndarray, py: np.ndarray) -> Path:
 
 @pytest.mark.parametrize("name", ["figure", "table"])
 def test_three_loads_every_lod_and_matches_pyrender(models, browser, name):
-    from gltf_thumbs.inspect import summary
+    from gltf_thumbs.gltf.summary import summary
 
     glb = models[name]
     info = summary(glb)
@@ -374,7 +374,7 @@ def test_trimesh_reads_and_writes_the_same_triangles(models, tmp_path, name):
 def test_pygltflib_round_trip_keeps_every_lod(models, tmp_path, name):
     import pygltflib as g
 
-    from gltf_thumbs.inspect import summary
+    from gltf_thumbs.gltf.summary import summary
 
     for f in _files(models[name]):
         again = tmp_path / f"{f.stem}.pygltflib.glb"
@@ -395,7 +395,7 @@ def test_pygltflib_round_trip_keeps_every_lod(models, tmp_path, name):
 def test_descriptor_survives_pygltflib_round_trip(models, tmp_path):
     import pygltflib as g
 
-    from gltf_thumbs.inspect import summary
+    from gltf_thumbs.gltf.summary import summary
 
     again = tmp_path / "figure.pygltflib.glb"
     g.GLTF2().load_binary(str(models["figure"])).save_binary(str(again))

@@ -50,8 +50,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .options import GeometryOptions
-from .types import Geometry, Part, PartGeometry, PartsDescriptor, Thumbnail
+from ..options import GeometryOptions
+from ..types import Geometry, Part, PartGeometry, PartsDescriptor, Thumbnail
 
 
 def build_geometry(

@@ -27,7 +27,7 @@ import queue
 import threading
 from collections.abc import Iterator
 
-from .batch_worker import DEFAULT_MEMORY_LIMIT, DEFAULT_TIME_LIMIT, Child, failure
+from .worker import DEFAULT_MEMORY_LIMIT, DEFAULT_TIME_LIMIT, Child, failure
 
 
 class LocalEngine:
@@ -100,7 +100,7 @@ class DaskEngine:
                  memory_limit: int = DEFAULT_MEMORY_LIMIT, connect_timeout: float = 20):  # fmt: skip
         from distributed import Client
 
-        from .errors import InputError
+        from ..errors import InputError
 
         try:
             self.client = Client(scheduler, timeout=f"{connect_timeout}s", set_as_default=False)

@@ -99,9 +99,9 @@ import heapq
 
 import numpy as np
 
-from .errors import InputError
-from .options import ApproximateOptions
-from .types import DCylinder, Part, PartsDescriptor, Thumbnail
+from ..errors import InputError
+from ..options import ApproximateOptions
+from ..types import DCylinder, Part, PartsDescriptor, Thumbnail
 
 
 def approximate(

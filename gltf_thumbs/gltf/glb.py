@@ -38,11 +38,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .descriptor import Blob, decode_parts, decode_thumbnail, encode_parts, encode_thumbnail
-from .errors import InputError
-from .options import DESCRIPTOR_VERSION, EXTRAS_KEY
-from .types import Geometry, PartGeometry, PartsDescriptor, Thumbnail
+from .. import __version__
+from .codec import Blob, decode_parts, decode_thumbnail, encode_parts, encode_thumbnail
+from ..errors import InputError
+from ..options import DESCRIPTOR_VERSION, EXTRAS_KEY
+from ..types import Geometry, PartGeometry, PartsDescriptor, Thumbnail
 
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125

@@ -14,7 +14,7 @@ import os
 
 import numpy as np
 
-from .geometry import strip_to_triangles
+from ..stages.geometry import strip_to_triangles
 from .glb import COMPONENT_DTYPE, TYPE_WIDTH, read_glb
 
 

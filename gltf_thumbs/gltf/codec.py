@@ -3,7 +3,7 @@
 Public: ``encode_parts``, ``decode_parts``, ``encode_thumbnail``,
 ``decode_thumbnail``, ``roundtrip`` and ``Blob`` (the binary builder).
 The fields are documented in docs/descriptor.md and checked by
-gltf_thumbs/schema/gltf_thumbs-1.0.0.schema.json.
+gltf_thumbs/gltf/schema/gltf_thumbs-1.0.0.schema.json.
 
 Design:
 - Small values (frames, extents, counts) are JSON numbers; arrays that grow
@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .options import DESCRIPTOR_VERSION, EXTRAS_KEY
-from .types import DCylinder, Part, PartsDescriptor, Thumbnail
+from ..options import DESCRIPTOR_VERSION, EXTRAS_KEY
+from ..types import DCylinder, Part, PartsDescriptor, Thumbnail
 
 SLICE_COLUMNS = ["cy", "cz", "rw", "rh"]
 FRAME_COLUMNS = (

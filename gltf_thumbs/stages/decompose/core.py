@@ -234,8 +234,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from ._decompose_bend import split_bent
-from ._decompose_geometry import (
+from .bend import split_bent
+from .patches import (
     Geo,
     dilate,
     longest_edge,
@@ -248,9 +248,9 @@ from ._decompose_geometry import (
     span_vote,
     split_creases,
 )
-from ._decompose_merge import merge_parts, merge_patches, merge_tubes
-from .options import DecomposeOptions
-from .types import Decomposition, Mesh
+from .merge import merge_parts, merge_patches, merge_tubes
+from ...options import DecomposeOptions
+from ...types import Decomposition, Mesh
 
 METHODS = ("concave-merge",)
 

@@ -39,24 +39,17 @@ Decisions (measured on the 2-core build machine, llvmpipe):
   dark outline is drawn where the visible part changes or the depth jumps
   (from a second, unlit pass of the same triangles coloured by part index,
   one draw call), so two touching parts of similar colour still read as two.
-- This module is callable: ``gltf_thumbs.render(...)`` is exported lazily by
-  the package, but once any code imports the submodule ``gltf_thumbs.render``
-  Python binds the package attribute ``render`` to the module, so the module
-  forwards calls to ``render()`` (the end of this file). Renaming the module
-  was rejected to keep the file layout of the issue.
 """
 
 from __future__ import annotations
 
-import sys
-import types
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from . import render_backend
-from .render_load import RenderLod, RenderModel, load_model
+from . import backend as render_backend
+from .model import RenderLod, RenderModel, load_model
 
 BACKGROUNDS = ("white", "transparent")
 
@@ -325,48 +318,3 @@ def render_model(model: RenderModel, lod=None, opts: RenderOptions = RenderOptio
     if views is None:
         views = turntable_views(opts.frames, opts.elevation, opts.azimuth)
     return render_views(model.lod(lod), model.bounds, views, opts)
-
-
-def render(path: str | Path, lod: int | str | None = None, frames: int = 12, size: int = 256,
-           elevation: float = 20.0, background: str = "white", **options) -> list[np.ndarray]:  # fmt: skip
-    """Turntable of one LOD of a glb (default scene = finest LOD) or of a source model.
-
-    lod        : budget (7), scene name ('lod7') or None for the default scene
-    frames     : views around the vertical (+Y) axis, frame 0 at ``azimuth``
-    size       : output width and height in pixels
-    elevation  : camera elevation, degrees
-    background : 'white' -> (size, size, 3) uint8; 'transparent' -> (size, size, 4)
-    options    : any other ``RenderOptions`` field (backend, azimuth, ...)
-
-    Returns one uint8 array per frame.
-    """
-    opts = replace(RenderOptions(), frames=frames, size=size, elevation=elevation,
-                   background=background, **options)  # fmt: skip
-    model = load_model(path)
-    return [f.image for f in render_model(model, lod, opts)]
-
-
-def poster(path: str | Path, lod: int | str | None = None, **options) -> np.ndarray:
-    """The poster of one LOD: see ``render_2d.poster`` (options: RenderOptions fields)."""
-    from .render_2d import poster as _poster
-
-    return _poster(path, lod, replace(RenderOptions(), **options))
-
-
-def write_fallbacks(path: str | Path, out_dir: str | Path, lod=None, compare=None,
-                    animation: str = "webp", **options):  # fmt: skip
-    """Frames, poster, contact sheet, animation (and comparison) into ``out_dir``;
-    see ``render_2d.write_fallbacks`` (options: RenderOptions fields)."""
-    from .render_2d import write_fallbacks as _write
-
-    return _write(path, out_dir, lod, replace(RenderOptions(), **options), compare, animation)
-
-
-class _CallableModule(types.ModuleType):
-    """``gltf_thumbs.render(...)`` works whether it names the function or this module."""
-
-    def __call__(self, *args, **kwargs) -> list[np.ndarray]:
-        return render(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .render import Frame, RenderOptions, render_model
-from .render_load import RenderModel, load_model
+from .draw import Frame, RenderOptions, render_model
+from .model import RenderModel, load_model
 
 ANIMATIONS = ("webp", "gif")
 

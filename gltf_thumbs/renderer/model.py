@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 
 EXTRAS_KEY = "gltf_thumbs"
 SOURCE_COLOR = (0.72, 0.70, 0.66, 1.0)  # clay, linear RGBA

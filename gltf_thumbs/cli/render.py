@@ -12,7 +12,7 @@ from pathlib import Path
 
 import typer
 
-from .errors import InputError
+from ..errors import InputError
 
 
 def render_command(
@@ -48,9 +48,9 @@ def render_command(
     backend: str = typer.Option("auto", "--backend", help="auto | osmesa | egl"),
 ) -> None:
     """Render turntable PNGs, a poster, a contact sheet and an animation (headless)."""
-    from . import render_backend
-    from .render import RenderOptions
-    from .render_2d import write_fallbacks
+    from ..renderer import backend as render_backend
+    from ..renderer.draw import RenderOptions
+    from ..renderer.fallbacks import write_fallbacks
 
     try:
         _check_choices(background, animation, backend, up)
@@ -74,9 +74,9 @@ def render_command(
 
 
 def _check_choices(background: str, animation: str, backend: str, up: str) -> None:
-    from . import render_backend
-    from .render import BACKGROUNDS, UP_AXES
-    from .render_2d import ANIMATIONS
+    from ..renderer import backend as render_backend
+    from ..renderer.draw import BACKGROUNDS, UP_AXES
+    from ..renderer.fallbacks import ANIMATIONS
 
     for flag, value, choices in (("--background", background, BACKGROUNDS),
                                  ("--animation", animation, ANIMATIONS),

@@ -18,7 +18,7 @@ from typing import Optional
 
 import typer
 
-from .errors import InputError
+from ..errors import InputError
 
 
 def _memory(text: str) -> int:
@@ -41,7 +41,7 @@ def build_options(lods: str, split: bool, nseg: int | None, weights: str | None,
     cli and options import no NumPy or trimesh, so a batch with nothing to do
     still starts fast (module header of batch.py).
     """
-    from .cli import build_options as build
+    from .app import build_options as build
 
     return build(lods, split, nseg, weights, preset, quantize)
 
@@ -172,7 +172,7 @@ def batch_command(
     """Convert a whole library in parallel, incrementally, with an SQLite index."""
     import os
 
-    from .batch import run_batch
+    from ..batch.coordinator import run_batch
 
     if timeout <= 0:
         raise InputError("--timeout", f"must be positive, got {timeout:g}")
@@ -224,7 +224,7 @@ def relod_command(
     """New LODs for a whole converted library from its stored parts descriptors (no sources)."""
     import os
 
-    from .batch import run_relod
+    from ..batch.coordinator import run_relod
 
     options = build_options(lods, split, nseg, weights, preset, quantize)
     reporter = _Reporter(quiet, "relod")

@@ -161,9 +161,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from .errors import InputError
-from .options import DescribeOptions
-from .types import Decomposition, Mesh, Part, PartsDescriptor
+from ..errors import InputError
+from ..options import DescribeOptions
+from ..types import Decomposition, Mesh, Part, PartsDescriptor
 
 RADII_RULES = ("fit", "extent", "auto")
 

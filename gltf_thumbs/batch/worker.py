@@ -54,8 +54,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-CONVERT_JOB = "gltf_thumbs.batch_worker:convert_job"
-RELOD_JOB = "gltf_thumbs.batch_worker:relod_job"
+CONVERT_JOB = "gltf_thumbs.batch.worker:convert_job"
+RELOD_JOB = "gltf_thumbs.batch.worker:relod_job"
 DEFAULT_TIME_LIMIT = 300.0  # seconds per model
 DEFAULT_MEMORY_LIMIT = 4 << 30  # bytes of address space per worker process
 _HEADER = struct.Struct("<Q")
@@ -104,14 +104,14 @@ def _lod_rows(geometry) -> list[tuple]:
 
 
 def _render(glb: Path, out_dir: Path) -> None:
-    from .render_2d import write_fallbacks
+    from ..renderer.fallbacks import write_fallbacks
 
     write_fallbacks(glb, out_dir)
 
 
 def _run_stages(payload: dict, make: Callable[[Path], object]) -> dict:
     """Run ``make(glb_tmp_path) -> Result`` (and the renders) in a temp dir; the record."""
-    from .errors import InputError
+    from ..errors import InputError
 
     base = payload["base"]  # OUT-relative output path without suffix, e.g. "sub/model"
     name = base.rsplit("/", 1)[-1]
@@ -150,8 +150,8 @@ def convert_job(payload: dict) -> dict:
     """payload: source (absolute path), base, options (a settings dict), render. The source is hashed here."""
     import hashlib
 
-    from .batch import options_from_dict
-    from .pipeline import convert
+    from .coordinator import options_from_dict
+    from ..pipeline import convert
 
     source = payload["source"]
     options = options_from_dict(payload["options"])
@@ -168,8 +168,8 @@ def convert_job(payload: dict) -> dict:
 
 def relod_job(payload: dict) -> dict:
     """payload: glb (absolute path of the stored glb), base, options, render."""
-    from .batch import options_from_dict
-    from .pipeline import regenerate
+    from .coordinator import options_from_dict
+    from ..pipeline import regenerate
 
     options = options_from_dict(payload["options"])
     record = _run_stages(
@@ -218,7 +218,7 @@ def _child_main(memory_limit: int) -> None:
     out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)
     inp = os.fdopen(os.dup(0), "rb")
-    from . import pipeline  # imported once per child, before the first model
+    from .. import pipeline  # imported once per child, before the first model
 
     try:  # load.py imports trimesh on first use: not on the first model's clock
         import trimesh  # noqa: F401
@@ -274,7 +274,7 @@ class Child:
             env.setdefault(var, "1")
         self.log = tempfile.TemporaryFile()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "gltf_thumbs.batch_worker", str(self.memory_limit)],
+            [sys.executable, "-m", "gltf_thumbs.batch.worker", str(self.memory_limit)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.log, env=env,
         )  # fmt: skip
         self.buf = b""

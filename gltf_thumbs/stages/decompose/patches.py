@@ -16,9 +16,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
-from .errors import InputError
-from .options import DecomposeOptions
-from .types import Mesh
+from ...errors import InputError
+from ...options import DecomposeOptions
+from ...types import Mesh
 
 
 class Geo:

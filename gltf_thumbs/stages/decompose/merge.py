@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .options import DecomposeOptions
+from ...options import DecomposeOptions
 
 
 def merge_patches(pg: dict, thick: np.ndarray, total_area: float, o: DecomposeOptions):

@@ -148,7 +148,7 @@ class Index:
         self.db.execute("PRAGMA foreign_keys=ON")
         version = self._schema_version()
         if version is not None and version != SCHEMA_VERSION:
-            from .errors import InputError
+            from ..errors import InputError
 
             self.db.close()
             raise InputError(
@@ -156,7 +156,7 @@ class Index:
             )
         self.db.executescript(_SCHEMA)  # idempotent; a batch holds OUT's lock
         if version is None:
-            from . import __version__
+            from .. import __version__
 
             with self.db:
                 self.db.execute("BEGIN")

@@ -30,9 +30,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .errors import InputError
-from .options import LoadOptions
-from .types import Mesh
+from ..errors import InputError
+from ..options import LoadOptions
+from ..types import Mesh
 
 # extension -> trimesh file_type; the formats this tool accepts
 FORMATS = {

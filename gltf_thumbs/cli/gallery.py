@@ -38,7 +38,7 @@ def gallery_command(
     quiet: bool = typer.Option(False, "-q", "--quiet", help="print nothing but errors"),
 ) -> None:
     """Write a static HTML gallery of turnable 3D thumbnails (works from file://)."""
-    from .gallery import GalleryOptions, build_gallery
+    from ..gallery.page import GalleryOptions, build_gallery
 
     out = output if output is not None else folder / "index.html"
     opts = GalleryOptions(title=title, render_missing=not no_render, cell=cell, compact=compact,

@@ -5,13 +5,12 @@ one function. Errors in the input (``InputError``) print as one line,
 ``error: FILE: REASON``, and exit with code 2; nothing is left half-written
 because every file is written to a temporary name and renamed.
 Other command groups register themselves from their own modules
-(``render_cli.register(app)`` and so on), so this file stays small.
+(``cli/render.py`` and so on: ``register(app)``), so this file stays small.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import json
 import sys
 from pathlib import Path
@@ -19,9 +18,9 @@ from typing import List, Optional
 
 import typer
 
-from . import __version__
-from .errors import InputError
-from .options import PRESETS, GeometryOptions, Options, WriteOptions, parse_lods, with_preset
+from .. import __version__
+from ..errors import InputError
+from ..options import PRESETS, GeometryOptions, Options, WriteOptions, parse_lods, with_preset
 
 app = typer.Typer(
     add_completion=False,
@@ -117,7 +116,7 @@ def convert(
     quiet: bool = typer.Option(False, "-q", "--quiet", help="Print nothing but errors."),
 ) -> None:
     """Convert source models into glb thumbnails with several LODs."""
-    from .pipeline import convert as run
+    from ..pipeline import convert as run
 
     try:
         options = build_options(lods, split, nseg, weights, preset, quantize)
@@ -170,9 +169,9 @@ def decompose(
     ),
 ) -> None:
     """Write the decomposition: one part number per input face (the PSB .seg format)."""
-    from .decompose import decompose as run
-    from .glb import write_atomic
-    from .load import load_mesh
+    from ..stages.decompose.core import decompose as run
+    from ..gltf.glb import write_atomic
+    from ..stages.load import load_mesh
 
     try:
         mesh = load_mesh(input)
@@ -209,7 +208,7 @@ def regenerate(
     Settings not given (segments, weights, preset, quantization) are the ones
     the glb was made with, so the same budget reproduces the same LOD.
     """
-    from .pipeline import regenerate as run
+    from ..pipeline import regenerate as run
 
     try:
         budgets = parse_lods(lods)
@@ -228,7 +227,7 @@ def inspect(
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
 ) -> None:
     """LODs, parts, d-cylinders per LOD, sizes and the descriptor version of a glb."""
-    from .inspect import summary
+    from ..gltf.summary import summary
 
     try:
         info = summary(input)
@@ -274,14 +273,10 @@ def _root(
 
 
 # command groups that live in their own modules; each has register(app)
-for _module in ("render_cli", "batch_cli", "gallery_cli"):
-    try:
-        _mod = importlib.import_module(f".{_module}", __package__)
-    except ModuleNotFoundError as _exc:  # that issue's module is not there yet
-        if _exc.name != f"{__package__}.{_module}":
-            raise
-    else:
-        _mod.register(app)
+from . import batch, gallery, render  # noqa: E402
+
+for _mod in (render, batch, gallery):
+    _mod.register(app)
 
 
 def main() -> None:

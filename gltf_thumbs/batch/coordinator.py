@@ -55,8 +55,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import __version__
-from .errors import InputError
+from .. import __version__
+from ..errors import InputError
 from .index import FILENAME, Index
 
 # the formats load.py reads (tests check this equals load.FORMATS); kept here so a
@@ -158,7 +158,7 @@ def settings_hash(settings: dict) -> str:
 
 def options_from_dict(d: dict):
     """The inverse of ``dataclasses.asdict`` for ``Options`` (lists become tuples)."""
-    from .options import Options
+    from ..options import Options
 
     def build(cls, values):
         kwargs = {}
@@ -211,8 +211,8 @@ def _store(
     out: Path, index: Index, run: int, row: dict, record: dict, keep_stages: bool = False
 ) -> int:
     """Write a finished model's files, then commit its row; returns bytes written."""
-    from .batch_worker import _file_kind
-    from .glb import write_atomic
+    from .worker import _file_kind
+    from ..gltf.glb import write_atomic
 
     files = record.pop("files", {}) if record["status"] == "done" else {}
     for rel, data in files.items():
@@ -279,9 +279,9 @@ def run_batch(src, out, options=None, *, render: bool = False, workers: int = 1,
     on_result(source, record, summary): called as each model finishes
     job : "module:function" run per model in the workers (tests use their own)
     """
-    from .batch_engines import make_engine
-    from .batch_worker import CONVERT_JOB, DEFAULT_MEMORY_LIMIT, DEFAULT_TIME_LIMIT
-    from .options import Options
+    from .engines import make_engine
+    from .worker import CONVERT_JOB, DEFAULT_MEMORY_LIMIT, DEFAULT_TIME_LIMIT
+    from ..options import Options
 
     options = options or Options()
     out = Path(out)
@@ -370,8 +370,8 @@ def run_relod(out, options, *, workers: int = 1, scheduler: str | None = None,
     one a ``batch`` with the same options would compute, and that batch skips.
     render None: re-render the models that were rendered.
     """
-    from .batch_engines import make_engine
-    from .batch_worker import DEFAULT_MEMORY_LIMIT, DEFAULT_TIME_LIMIT, RELOD_JOB
+    from .engines import make_engine
+    from .worker import DEFAULT_MEMORY_LIMIT, DEFAULT_TIME_LIMIT, RELOD_JOB
 
     out = Path(out)
     if not (out / FILENAME).is_file():

@@ -1,7 +1,7 @@
 """The static gallery: one HTML page of turnable thumbnails of a folder of glbs.
 
 Public entry point: ``build_gallery(folder, out_html, options) -> Gallery``.
-The page (template and scripts in gltf_thumbs/web/) works from ``file://``
+The page (template and scripts in gltf_thumbs/gallery/web/) works from ``file://``
 and from any static server; nothing is fetched from the network at view time.
 
 What is read, in order:
@@ -55,7 +55,7 @@ ES modules from file:// but not ``<script src>``). Base64 costs a third more
 bytes than the glb (about 45 KB a model); it was chosen over one big inline
 page so models load in parallel and the page's HTML stays small.
 
-Drawing (gltf_thumbs/web/gallery.js has the details): one WebGL context for
+Drawing (gltf_thumbs/gallery/web/gallery.js has the details): one WebGL context for
 the page, since browsers cap contexts at ~16. Two ways were built and
 measured with ``make bench-gallery`` (100 models, every cell on screen in a
 1984 x 2900 window, headless Chromium on SwiftShader, 3 interleaved repeats,
@@ -171,10 +171,10 @@ from urllib.parse import quote
 
 import numpy as np
 
-from . import __version__
-from .errors import InputError
-from .glb import read_glb, write_atomic
-from .inspect import summary
+from .. import __version__
+from ..errors import InputError
+from ..gltf.glb import read_glb, write_atomic
+from ..gltf.summary import summary
 
 WEB = Path(__file__).resolve().parent / "web"
 ASSETS = (
@@ -297,8 +297,8 @@ def _render_turntable(glb: Path, opts: GalleryOptions):
     """The renderer's turntable frames of the default LOD (render.render_model)."""
     from dataclasses import replace
 
-    from .render import RenderOptions, render_model
-    from .render_load import load_model
+    from ..renderer.draw import RenderOptions, render_model
+    from ..renderer.model import load_model
 
     ropts = replace(RenderOptions(), size=opts.poster_size, elevation=opts.elevation)
     return render_model(load_model(glb), None, ropts)
@@ -375,7 +375,7 @@ def _render_poster(glb: Path, out: Path, opts: GalleryOptions):
     """Write the poster write_fallbacks would write; returns (azimuth, frames)."""
     from PIL import Image
 
-    from .render_2d import choose_poster
+    from ..renderer.fallbacks import choose_poster
 
     frames = _render_turntable(glb, opts)
     best = choose_poster(frames)

@@ -1,0 +1,1 @@
+"""The static gallery page (``page``) and its web files (``web/``)."""
