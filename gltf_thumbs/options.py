@@ -109,7 +109,7 @@ class DescribeOptions:
     # slice radii: "fit" = the least-squares ellipse (paper); "extent" = the
     # ellipse inscribed in the slice's bounding box (samples + vertices);
     # "auto" = the extent where the fit strays (mean |d/r - 1| > radii_tol),
-    # a cup's U-shaped cross-sections (describe.py header has the numbers)
+    # a cup's U-shaped cross-sections (numbers: docs/decisions/describe.md)
     radii: str = "auto"
     radii_tol: float = 0.05
     # robust pass along the axis (describe._robust_along): a slice whose
@@ -133,7 +133,7 @@ class ApproximateOptions:
     # budgets below the part count keep "volume" = the largest parts (paper),
     # or "silhouette" = the parts adding the most to the model's silhouette in
     # keep_res px masks from 7 views, none adding under keep_min of it (the
-    # budget left splits the kept parts); approximate.py header has numbers
+    # budget left splits the kept parts); numbers: docs/decisions/approximate.md
     keep: str = "silhouette"
     keep_res: int = 64
     keep_min: float = 0.03

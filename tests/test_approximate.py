@@ -5,13 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gltf_thumbs.errors import InputError
 from gltf_thumbs.gltf import codec
-from gltf_thumbs.stages.approximate import approximate, ellipse_perimeter, slice_errors, split_errors
+from gltf_thumbs.options import ApproximateOptions
+from gltf_thumbs.stages.approximate import (
+    approximate,
+    ellipse_perimeter,
+    slice_errors,
+    split_errors,
+)
 from gltf_thumbs.stages.decompose.core import decompose
 from gltf_thumbs.stages.describe import describe
-from gltf_thumbs.errors import InputError
 from gltf_thumbs.stages.load import load_mesh
-from gltf_thumbs.options import ApproximateOptions
 from gltf_thumbs.types import Part, PartsDescriptor
 
 

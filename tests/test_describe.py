@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from helpers import elliptic_cylinder
 
-from gltf_thumbs.stages.describe import describe, measure_slices, pca_frame, sample_surface
 from gltf_thumbs.options import DescribeOptions
+from gltf_thumbs.stages.describe import describe, measure_slices, pca_frame, sample_surface
 from gltf_thumbs.types import Decomposition, Mesh
 
 

@@ -2,95 +2,23 @@
 
 Public entry point: ``approximate(descriptor, budget, options) -> Thumbnail``.
 
-A d-cylinder spans slices ``first..last`` of one part. Its model of the part
-is the linear interpolation, along axis 0, between the skeleton points and
-radii of its two end slices (an elliptic frustum). Consecutive d-cylinders of
-a part share their end slice, so a part of c d-cylinders is cut at c-1 slices.
+A d-cylinder spans slices ``first..last`` of one part and models it as the
+linear interpolation of its two end slices' skeleton points and radii (an
+elliptic frustum); consecutive d-cylinders of a part share their end slice.
+Its error is the paper's E = w1*psi1 + w2*psi2 + w3*psi3 (surface from the
+ellipse perimeters, location from the skeleton offset, volume from the
+ellipse areas), each slice weighted by its thickness over the model's
+diagonal D, so errors of different parts compare in one priority queue.
+Every kept part starts as one d-cylinder; then, greedily and
+deterministically, the d-cylinder whose E falls most is cut at its best
+slice (``split="gain"``; "worst" and "best" are the paper's rule and a
+variant) until the budget is met or nothing is worth cutting. The cuts of a
+smaller budget are a prefix of a larger one's, so LODs nest. When the parts
+outnumber the budget, ``keep`` chooses which to show ("silhouette": the
+main body, then the part adding the most to the silhouette; "volume": the
+largest) and the others are listed in ``parts_dropped``.
 
-Error (the paper's Eq. 1-4): E = w1*psi1 + w2*psi2 + w3*psi3, summed over the
-slices k of the d-cylinder, each slice weighted by its thickness dx/D:
-  surface  psi1: |P_k - P^_k| / D                  (ellipse perimeters)
-  location psi2: 2*pi*|c_k - c^_k| / D             (skeleton point offset)
-  volume   psi3: |A_k - A^_k| / (D * sqrt(a_k b_k)) (ellipse areas)
-with D the model's bounding-box diagonal. The three terms are scaled so an
-error of delta in a radius, in the skeleton position, or in the mean radius
-counts about the same (2*pi*delta/D), and E is dimensionless, so the errors
-of different parts compare in one priority queue. Perimeters use Ramanujan's
-approximation.
-
-Split rule (``split="worst"``, the paper): repeatedly take the d-cylinder of
-largest E and cut it at its interior slice of largest per-slice error, until
-the budget is met, no d-cylinder has E > ``min_error``, or none can be cut
-(each d-cylinder spans at least ``min_slices`` slice intervals).
-``split="gain"`` (the default) looks one cut ahead: every d-cylinder knows
-its best cut (least E(first, c) + E(c, last), all cuts at once in
-``split_errors``) and the one whose E falls most is cut there; ``"best"``
-cuts the d-cylinder of largest E at its best cut. Deterministic: ties go to
-the lower part and slice index. Greedy and deterministic, so the cuts of a
-smaller budget are a prefix of the cuts of a larger one (for the same kept
-parts): LODs nest, and their rings can share vertices (see geometry.py).
-
-Rejected, measured on 18 Princeton models (bench/_quality_ab.py): measuring E
-and the cut against each d-cylinder's least-squares line (what geometry.py
-draws) instead of its end slices: silhouette IoU at LOD 20 0.899 -> 0.862;
-letting a part come in only when its missing error (its whole perimeter and
-area) beats the best split: LOD 7 0.778 -> 0.741, parts kept 0.85 -> 0.49;
-keeping parts by that size instead of by volume: no change (0.778 -> 0.779).
-
-Budgets smaller than the number of parts: a LOD never holds more d-cylinders
-than its budget, so it keeps some parts (the main body always) and lists the
-others in ``parts_dropped``. ``keep="volume"`` (the paper preset) keeps the
-largest; ``keep="silhouette"`` (the default) keeps, greedily, the part that
-adds the most pixels to the kept parts' silhouette (64 px masks of the
-slices' ellipses from the 3 axes and the 4 cube diagonals), and no part
-adding under ``keep_min`` = 3% of it: that budget splits the kept parts
-instead (a leg segment hidden behind the body, the octopus' twentieth arm
-piece). Merging dropped parts into a neighbour was rejected: a merged
-cylinder would span the gap between two parts, drawing material where the
-model has none.
-
-Measured (mean over the 38 Princeton models, silhouette IoU at LOD 7 / 20 /
-50, with describe's radii="auto"; my cached-decomposition runs, then
-bench/_quality_ab.py with the decompose of the day, A and B in one run):
-
-  ============================================= ====== ====== ======
-  approximate                                    7      20     50
-  ============================================= ====== ====== ======
-  volume, worst (before; radii auto)             0.792  0.898  0.918
-  silhouette, worst                              0.7955 0.8982 0.9182
-  silhouette, best                               0.7964 0.8994 0.9189
-  silhouette, gain                               0.7984 0.8991 0.9195
-  silhouette + keep_min 0.01 / 0.02, gain        0.7987 / 0.8049 at 7
-  silhouette + keep_min 0.03, gain (kept)        0.8083 0.8991 0.9195
-  silhouette + keep_min 0.04 / 0.05 / 0.08, gain 0.8073 / 0.8036 / 0.7827 at 7
-  gain, radii fit (split alone, vs 0.778 ...)    0.7797 0.8932 0.9129
-  kept, weights (0.2, 0.6, 0.2)                  0.8051 0.8999 0.9196
-  kept, weights (0.5, 0.25, 0.25)                0.8080 0.8993 0.9197
-  kept, weights (0.25, 0.25, 0.5)                0.8069 0.8997 0.9197
-  kept, weights (0.1, 0.8, 0.1)                  0.8012 0.8977 0.9187
-  kept, min_error 0 (the budgets are used anyway) 0.8083 0.8991 0.9196
-  ============================================= ====== ====== ======
-Greedy knot insertion on the drawn tube instead (each cut where it lowers
-most the E of geometry's least-squares tube through all the part's cuts):
-Princeton 1, 2, 21, 121, 141, 322: 0.8230 / 0.8842 / 0.9057 against 0.8226 /
-0.8844 / 0.9059, 5x slower; not kept. The paper's equal weights stay. Files written before ``keep`` and ``split``
-existed regenerate with volume / worst (options.apply_settings).
-
-Whole change against the previous defaults, in one run of
-``bench/_quality_ab.py --base describe.radii=fit,approximate.keep=volume,
-approximate.split=worst`` with decompose at 048d781: IoU 0.795 -> 0.823 /
-0.891 -> 0.903 / 0.908 -> 0.921 (B better on 89 / 87 / 68% of the models),
-Chamfer 0.0135 -> 0.0117 / 0.0081 -> 0.0074 / 0.0078 -> 0.0067, worst part
-0.0364 -> 0.0365 / 0.0081 -> 0.0089 / 0.0070 -> 0.0077, parts kept 0.84 ->
-0.83 / 0.97 -> 0.96 / 0.97 -> 0.96. Against one plain cylinder per kept
-part (bench_quality's "cylinders", same kept parts), worst-part distance is
-beaten at LOD 7 on 79% -> 84% of the models (89% on the decompose before
-55b8755: near ties, single models flip), on all at 20 and 50; IoU on 97% /
-100% / 100%.
-Slower (timeit, best of 5, Princeton 1 / 121 / 21 with 14 / 20 / 2 parts):
-LOD 7 1.2 / 1.3 / 2.1 ms -> 51 / 34 / 11 ms (the masks, built only when the
-parts outnumber the budget), LOD 50 12 / 11 / 14 ms -> 29 / 28 / 32 ms (all
-cuts): under 0.1 s a model, against seconds of decomposition.
+Measurements and rejected variants: docs/decisions/approximate.md.
 """
 
 from __future__ import annotations
@@ -108,8 +36,30 @@ def approximate(
     descriptor: PartsDescriptor, budget: int, options: ApproximateOptions = ApproximateOptions()
 ) -> Thumbnail:
     """The thumbnail descriptor of at most ``budget`` d-cylinders."""
+    _check(budget, options)
+    parts = descriptor.parts
+    if options.keep == "silhouette" and len(parts) > budget:
+        kept = _keep_by_silhouette(descriptor, budget, options.keep_res, options.keep_min)
+    else:
+        kept = _keep_parts(np.array([part_volume(p) for p in parts]), budget)
+    dropped = tuple(i for i in range(len(parts)) if i not in kept)
+    done = _cut(parts, kept, budget, max(descriptor.diagonal, 1e-300), options)
+    cylinders = tuple(sorted(done, key=lambda c: (c.part, c.first)))
+    return Thumbnail(
+        budget=int(budget),
+        cylinders=cylinders,
+        parts_kept=tuple(sorted(kept)),
+        parts_dropped=dropped,
+        error=float(sum(c.error for c in cylinders)),
+    )
+
+
+def _check(budget, options: ApproximateOptions) -> None:
+    """InputError for a budget that is no positive integer or an unknown rule."""
     if not isinstance(budget, (int, np.integer)) or budget < 1:
-        raise InputError("--lods", f"a budget must be a positive integer, got {budget!r}")
+        raise InputError(
+            "approximate.budget", f"a budget must be a positive integer, got {budget!r}"
+        )
     for name, value, allowed in (
         ("keep", options.keep, KEEP_RULES),
         ("split", options.split, SPLIT_RULES),
@@ -118,15 +68,11 @@ def approximate(
             raise InputError(
                 f"approximate.{name}", f"unknown rule {value!r} (choose from {', '.join(allowed)})"
             )
-    parts = descriptor.parts
-    diag = max(descriptor.diagonal, 1e-300)
-    weights = np.asarray(options.weights, dtype=np.float64)
-    if options.keep == "silhouette" and len(parts) > budget:
-        kept = _keep_by_silhouette(descriptor, budget, options.keep_res, options.keep_min)
-    else:
-        kept = _keep_parts(np.array([part_volume(p) for p in parts]), budget)
-    dropped = tuple(i for i in range(len(parts)) if i not in kept)
 
+
+def _cut(parts, kept, budget: int, diag: float, options: ApproximateOptions) -> list[DCylinder]:
+    """The d-cylinders of the ``kept`` parts after the greedy cuts (see header)."""
+    weights = np.asarray(options.weights, dtype=np.float64)
     heap: list[tuple[float, int, int, int]] = []  # (-priority, part, first, last)
     done: list[DCylinder] = []
     error_of: dict[tuple[int, int, int], float] = {}
@@ -161,23 +107,13 @@ def approximate(
                 heapq.heappush(heap, (neg, p, first, last))
                 break
             done.append(DCylinder(p, first, last, error_of[key]))
-            continue
-        if key not in cut_of:
+        elif key not in cut_of:
             done.append(DCylinder(p, first, last, error_of[key]))
-            continue
-        cut = cut_of[key]
-        push(p, first, cut)
-        push(p, cut, last)
-        count += 1
-    done.extend(DCylinder(p, f, la, error_of[p, f, la]) for _, p, f, la in heap)
-    cylinders = tuple(sorted(done, key=lambda c: (c.part, c.first)))
-    return Thumbnail(
-        budget=int(budget),
-        cylinders=cylinders,
-        parts_kept=tuple(sorted(kept)),
-        parts_dropped=dropped,
-        error=float(sum(c.error for c in cylinders)),
-    )
+        else:
+            push(p, first, cut_of[key])
+            push(p, cut_of[key], last)
+            count += 1
+    return done + [DCylinder(p, f, la, error_of[p, f, la]) for _, p, f, la in heap]
 
 
 def _keep_parts(volumes: np.ndarray, budget: int) -> list[int]:

@@ -3,47 +3,19 @@
 Public entry point: ``build_geometry(descriptor, thumbnails, options) -> Geometry``.
 
 Each part is one closed tube: its d-cylinders are elliptic frustums between
-rings, consecutive d-cylinders share their ring, and the tube is closed by a
-flat cap (a fan around the skeleton point) at each end.
+rings of ``segments_for`` vertices (at most ``nseg``), consecutive
+d-cylinders share their ring, and each end is capped by the end ring's own
+polygon (no vertex of its own). A ring sits at its slice's centre, the
+part's end rings at its extent, so limbs reach their tips. Ring values
+(``rings="fit"``) make the continuous piecewise-linear tube through the
+LOD's rings that fits every slice of the part in least squares
+(``fit_rings``); ``rings="ends"`` (the paper) takes the end slices' own
+measurements, and then one vertex set per part serves every LOD. Fitted
+rings differ per LOD; a ring identical in two LODs is stored once. Strips
+(glTF mode 5) index the tube; positions and normals are baked in the source
+frame and units, so the glb needs no node transforms.
 
-Design:
-- A ring sits at a slice: at the slice's centre along axis 0, except the
-  part's first and last ring, which are moved out to the part's extent so
-  the thumbnail reaches the tips of the limbs.
-- Ring values (``rings="fit"``, the default): each LOD's tube is the
-  continuous piecewise-linear tube through its rings that fits *every*
-  slice of the part in least squares (``fit_rings``), not the measurements
-  at its end slices (``rings="ends"``, the paper). A round head drawn by one
-  d-cylinder had tiny end radii, a thin disc; fitted, it is a cylinder of
-  its mean width. Measured (bench/bench_quality.py, Princeton 1 and 81):
-  silhouette IoU LOD 7 0.456 -> 0.712, LOD 20 0.722 -> 0.780.
-  Normals of fitted rings come from the fitted tube (at an inner ring the
-  mean slope of its two d-cylinders).
-- Vertices: with ``rings="ends"`` ring values do not depend on the LOD and
-  the LODs nest (see approximate.py), so one vertex set per part holds the
-  union of the rings of all LODs (39% fewer vertex bytes on the bundled
-  figure). Fitted rings differ per LOD, so each LOD has its own rings (a
-  ring identical in two LODs is stored once): the whole glb grew from 32.6
-  to 42.5 KB median on Princeton 1 and 81; a ``--split`` file keeps only its
-  own LOD's vertices (glb.py), so per-LOD files shrank instead.
-- Paper normals (``rings="ends"``) are those of the smooth surface through
-  all slices (the tangent along axis 0 comes from the slice data, not from
-  the d-cylinder), so a ring's vertices are the same in every LOD.
-  A cap is the end ring's polygon, drawn from the ring's own vertices, whose
-  normals point outwards: the cap shades like a rounded end, which reads well
-  on limbs, and costs no vertex (flat caps with their own vertices were a
-  fifth of the vertex bytes of a typical LOD set).
-- Triangle strips (glTF mode 5, core glTF, read by trimesh, three.js and the
-  validator): about 2.5x fewer index bytes than triangle lists.
-- ``nseg`` = 12 segments around the widest part by default, picked by
-  looking at 256 px renders of LOD 50 (the figure and PSB 81, the ant) at
-  nseg 6, 8, 12 and 16 (glb 28.8 / 33.6 / 39.3 / 41.8 KB for the figure,
-  37.5 / 42.4 / 46.4 / 50.1 KB for the ant): 6 shows a polygonal silhouette
-  on the widest part, 8 a slight one seen at 2x zoom, 12 and 16 look alike.
-  Thinner parts get fewer (segments_for), at least ``min_nseg`` = 6.
-- Positions are baked into the source frame and units (``rotation @ p +
-  translation``), so the glb needs no node transforms and opens aligned with
-  its source everywhere.
+Measurements and rejected variants: docs/decisions/geometry.md.
 """
 
 from __future__ import annotations
