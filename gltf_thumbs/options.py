@@ -170,6 +170,50 @@ class WriteOptions:
 
 
 @dataclass(frozen=True)
+class BatchOptions:
+    """Limits of ``batch`` and ``relod`` (not in ``Options``: they shape no output)."""
+
+    time_limit: float = 300.0  # seconds per model; past it the worker is killed
+    memory_limit: int = 4 << 30  # bytes of address space per worker process (0: none)
+    workers: int = 0  # local worker processes (0: one per CPU core)
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """Every knob of the renderer (gltf_thumbs/renderer/draw.py)."""
+
+    frames: int = 12
+    size: int = 256  # output width and height, pixels
+    elevation: float = 20.0  # camera above the horizon, degrees
+    azimuth: float = 30.0  # azimuth of frame 0, degrees (0 = from +Z)
+    up: str = "+y"  # the model's vertical axis: +y (glTF) or +z, -z, +x, -x, -y
+    background: str = "white"  # or "transparent"
+    backend: str = "auto"  # "osmesa", "egl" or "auto" (renderer/backend.py)
+    supersample: int = 2  # render at size*supersample, box-filter down
+    yfov: float = 30.0  # vertical field of view, degrees
+    margin: float = 0.04  # share of the half-image kept free around the box
+    outline: float = 0.55  # darkening of part and depth edges, 0 = none
+    ambient: float = 0.35
+    key_light: float = 2.4
+    fill_light: float = 0.9
+    metallic: float = 0.0
+    roughness: float = 0.75
+
+
+@dataclass(frozen=True)
+class GalleryOptions:
+    """The gallery page's knobs (gltf_thumbs/gallery/page.py)."""
+
+    title: str | None = None  # default: the folder's name
+    render_missing: bool = True  # render posters that are missing
+    poster_size: int = 256
+    elevation: float = RenderOptions.elevation  # initial view elevation
+    cell: int = 200  # smallest cell width, CSS pixels
+    compact: bool = False  # one-line captions, details on hover
+    sprite_size: int = 128  # side of one turntable frame in the 2D strip, pixels (0: no strips)
+
+
+@dataclass(frozen=True)
 class Options:
     lods: tuple[int, ...] = DEFAULT_LODS
     load: LoadOptions = field(default_factory=LoadOptions)
@@ -267,12 +311,12 @@ def parse_lods(lods) -> tuple[int, ...]:
         try:
             value = int(text)
         except ValueError:
-            raise InputError("--lods", f"budget '{text}' is not a whole number") from None
+            raise InputError("lods", f"budget '{text}' is not a whole number") from None
         if value < 1:
-            raise InputError("--lods", f"budget must be at least 1, got {value}")
+            raise InputError("lods", f"budget must be at least 1, got {value}")
         if value > 65535:
-            raise InputError("--lods", f"budget {value} is larger than the limit of 65535")
+            raise InputError("lods", f"budget {value} is larger than the limit of 65535")
         out.append(value)
     if not out:
-        raise InputError("--lods", "no budget given")
+        raise InputError("lods", "no budget given")
     return tuple(sorted(set(out)))

@@ -211,8 +211,8 @@ def _store(
     out: Path, index: Index, run: int, row: dict, record: dict, keep_stages: bool = False
 ) -> int:
     """Write a finished model's files, then commit its row; returns bytes written."""
-    from .worker import _file_kind
     from ..gltf.glb import write_atomic
+    from .worker import _file_kind
 
     files = record.pop("files", {}) if record["status"] == "done" else {}
     for rel, data in files.items():
@@ -279,9 +279,9 @@ def run_batch(src, out, options=None, *, render: bool = False, workers: int = 1,
     on_result(source, record, summary): called as each model finishes
     job : "module:function" run per model in the workers (tests use their own)
     """
+    from ..options import Options
     from .engines import make_engine
     from .worker import CONVERT_JOB, DEFAULT_MEMORY_LIMIT, DEFAULT_TIME_LIMIT
-    from ..options import Options
 
     options = options or Options()
     out = Path(out)

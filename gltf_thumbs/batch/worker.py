@@ -54,10 +54,12 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from ..options import BatchOptions
+
 CONVERT_JOB = "gltf_thumbs.batch.worker:convert_job"
 RELOD_JOB = "gltf_thumbs.batch.worker:relod_job"
-DEFAULT_TIME_LIMIT = 300.0  # seconds per model
-DEFAULT_MEMORY_LIMIT = 4 << 30  # bytes of address space per worker process
+DEFAULT_TIME_LIMIT = BatchOptions.time_limit  # seconds per model
+DEFAULT_MEMORY_LIMIT = BatchOptions.memory_limit  # bytes of address space per worker process
 _HEADER = struct.Struct("<Q")
 # an idle child exits after this long (a Dask worker keeps its child between
 # batches); the parent replaces a child idle for IDLE_EXIT - 60 s before use
@@ -150,8 +152,8 @@ def convert_job(payload: dict) -> dict:
     """payload: source (absolute path), base, options (a settings dict), render. The source is hashed here."""
     import hashlib
 
-    from .coordinator import options_from_dict
     from ..pipeline import convert
+    from .coordinator import options_from_dict
 
     source = payload["source"]
     options = options_from_dict(payload["options"])
@@ -168,8 +170,8 @@ def convert_job(payload: dict) -> dict:
 
 def relod_job(payload: dict) -> dict:
     """payload: glb (absolute path of the stored glb), base, options, render."""
-    from .coordinator import options_from_dict
     from ..pipeline import regenerate
+    from .coordinator import options_from_dict
 
     options = options_from_dict(payload["options"])
     record = _run_stages(

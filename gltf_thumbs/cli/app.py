@@ -10,7 +10,6 @@ Other command groups register themselves from their own modules
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -20,7 +19,9 @@ import typer
 
 from .. import __version__
 from ..errors import InputError
-from ..options import PRESETS, GeometryOptions, Options, WriteOptions, parse_lods, with_preset
+from ..options import Options
+from . import params
+from .params import build_options, check_preset, override, parse_weights  # noqa: F401 (API)
 
 app = typer.Typer(
     add_completion=False,
@@ -35,50 +36,6 @@ def fail(exc: InputError) -> None:
     raise typer.Exit(exc.exit_code)
 
 
-def parse_weights(text: str) -> tuple[float, float, float]:
-    parts = [p.strip() for p in text.split(",")]
-    try:
-        values = tuple(float(p) for p in parts)
-    except ValueError:
-        raise InputError("--weights", f"'{text}' is not three numbers W1,W2,W3") from None
-    if len(values) != 3 or any(v < 0 or v != v for v in values) or sum(values) <= 0:
-        raise InputError("--weights", f"'{text}' must be three non-negative numbers, not all 0")
-    return values  # type: ignore[return-value]
-
-
-def check_preset(preset: str | None) -> None:
-    if preset is not None and preset not in PRESETS:
-        raise InputError("--preset", f"unknown preset '{preset}'; choose from {', '.join(PRESETS)}")
-
-
-def override(
-    options: Options, split: bool, nseg: int | None, weights: str | None, preset: str | None,
-    quantize: bool | None,
-) -> Options:  # fmt: skip
-    """``options`` with the flags that were given (None: keep)."""
-    if nseg is not None and not 3 <= nseg <= 64:
-        raise InputError("--nseg", f"segments around must be 3..64, got {nseg}")
-    check_preset(preset)
-    if preset is not None:
-        options = with_preset(options, preset)
-    approx, geom = options.approximate, options.geometry
-    if weights is not None:
-        approx = dataclasses.replace(approx, weights=parse_weights(weights))
-    if nseg is not None:
-        geom = dataclasses.replace(geom, nseg=nseg)  # below min_nseg, nseg wins
-    if quantize is not None:
-        geom = dataclasses.replace(geom, quantize=quantize)
-    return dataclasses.replace(
-        options, approximate=approx, geometry=geom, write=WriteOptions(split=split)
-    )
-
-
-def build_options(lods: str, split: bool, nseg: int | None, weights: str | None,
-                  preset: str | None = None, quantize: bool | None = None) -> Options:  # fmt: skip
-    options = Options(lods=parse_lods(lods))
-    return override(options, split, nseg, weights, preset or "default", quantize)
-
-
 @app.command()
 def convert(
     inputs: List[Path] = typer.Argument(
@@ -87,39 +44,19 @@ def convert(
     output: Path = typer.Option(
         ..., "-o", "--output", help="Output .glb (one input) or folder (several)."
     ),
-    lods: str = typer.Option(
-        "7,20,50", "--lods", help="Budgets: most d-cylinders per LOD, comma separated."
-    ),
-    split: bool = typer.Option(
-        False, "--split", help="Also write one glb per LOD (OUT.lod7.glb, ...)."
-    ),
-    nseg: Optional[int] = typer.Option(
-        None,
-        "--nseg",
-        help=f"Segments around the widest part's rings (default {GeometryOptions.nseg}; thinner parts get fewer).",
-    ),
-    weights: Optional[str] = typer.Option(
-        None,
-        "--weights",
-        help="Error weights W1,W2,W3 (surface, location, volume); default 1/3 each.",
-    ),
-    preset: str = typer.Option(
-        "default",
-        "--preset",
-        help="default, or paper: the paper's exact method (first PCA axis, end-slice rings, no radius clamp).",
-    ),
-    quantize: bool = typer.Option(
-        GeometryOptions.quantize,
-        "--quantize/--no-quantize",
-        help="KHR_mesh_quantization: int16 positions, int8 normals (half the vertex bytes).",
-    ),
-    quiet: bool = typer.Option(False, "-q", "--quiet", help="Print nothing but errors."),
+    lods: str = params.lods(),
+    split: bool = params.split(),
+    nseg: Optional[int] = params.nseg(),
+    weights: Optional[str] = params.weights(),
+    preset: str = params.preset(),
+    quantize: bool = params.quantize(),
+    quiet: bool = params.quiet(),
 ) -> None:
     """Convert source models into glb thumbnails with several LODs."""
     from ..pipeline import convert as run
 
     try:
-        options = build_options(lods, split, nseg, weights, preset, quantize)
+        options = params.build_options(lods, split, nseg, weights, preset, quantize)
         if len(inputs) > 1 or output.is_dir() or str(output).endswith(("/", "\\")):
             outs = [output / (Path(i).stem + ".glb") for i in inputs]
         else:
@@ -169,8 +106,8 @@ def decompose(
     ),
 ) -> None:
     """Write the decomposition: one part number per input face (the PSB .seg format)."""
-    from ..stages.decompose.core import decompose as run
     from ..gltf.glb import write_atomic
+    from ..stages.decompose.core import decompose as run
     from ..stages.load import load_mesh
 
     try:
@@ -186,22 +123,12 @@ def decompose(
 def regenerate(
     input: Path = typer.Argument(..., help="A glb written by gltf-thumbs."),
     output: Path = typer.Option(..., "-o", "--output", help="Output .glb."),
-    lods: str = typer.Option("7,20,50", "--lods", help="New budgets, comma separated."),
-    split: bool = typer.Option(False, "--split", help="Also write one glb per LOD."),
-    nseg: Optional[int] = typer.Option(
-        None,
-        "--nseg",
-        help="Segments around the widest part's rings (default: as stored in the glb).",
-    ),
-    weights: Optional[str] = typer.Option(
-        None, "--weights", help="Error weights W1,W2,W3 (default: as stored)."
-    ),
-    preset: Optional[str] = typer.Option(
-        None, "--preset", help="default or paper (default: as stored)."
-    ),
-    quantize: Optional[bool] = typer.Option(
-        None, "--quantize/--no-quantize", help="Quantized vertices (default: as stored)."
-    ),
+    lods: str = params.lods(new=True),
+    split: bool = params.split(),
+    nseg: Optional[int] = params.nseg(stored=True),
+    weights: Optional[str] = params.weights(stored=True),
+    preset: Optional[str] = params.preset(stored=True),
+    quantize: Optional[bool] = params.quantize(stored=True),
 ) -> None:
     """New LODs from the parts descriptor stored in a glb, without the source model.
 
@@ -211,10 +138,10 @@ def regenerate(
     from ..pipeline import regenerate as run
 
     try:
-        budgets = parse_lods(lods)
-        override(Options(), split, nseg, weights, preset, quantize)  # check the flags first
+        budgets = params.parse_budgets(lods)
+        params.override(Options(), split, nseg, weights, preset, quantize)  # check the flags first
         result = run(input, output, lods=budgets,
-                     overrides=lambda o: override(o, split, nseg, weights, preset, quantize))  # fmt: skip
+                     overrides=lambda o: params.override(o, split, nseg, weights, preset, quantize))  # fmt: skip
     except InputError as exc:
         fail(exc)
     counts = ", ".join(f"lod{t.budget}: {len(t.cylinders)}" for t in result.geometry.thumbnails)

@@ -1,6 +1,6 @@
-"""The ``gltf-thumbs batch`` and ``relod`` commands; cli.py calls ``register(app)``.
+"""The ``gltf-thumbs batch`` and ``relod`` commands; cli/app.py calls ``register(app)``.
 
-Thin: flags map onto ``Options`` (through cli.build_options, the same as
+Thin: flags map onto ``Options`` (through params.build_options, the same as
 ``convert``) and onto ``batch.run_batch`` / ``batch.run_relod`` arguments.
 The progress bar (rich, which typer brings) shows count, rate and time left
 on a terminal; elsewhere (CI logs) a status line is printed every 10 s.
@@ -13,37 +13,19 @@ from __future__ import annotations
 
 import sys
 import time
+from functools import partial
 from pathlib import Path
 from typing import Optional
 
 import typer
 
-from ..errors import InputError
-
-
-def _memory(text: str) -> int:
-    t = text.strip().upper().removesuffix("B")
-    scale = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
-    try:
-        if t in ("0", "NONE", "OFF"):
-            return 0
-        return int(float(t[:-1]) * scale[t[-1]]) if t and t[-1] in scale else int(t)
-    except (ValueError, IndexError):
-        raise InputError(
-            "--memory", f"'{text}' is not a size like 4G or 512M (0: no limit)"
-        ) from None
+from . import params
 
 
 def build_options(lods: str, split: bool, nseg: int | None, weights: str | None,
                   preset: str | None = None, quantize: bool | None = None):  # fmt: skip
-    """The same options as ``convert``'s flags (``cli.build_options``).
-
-    cli and options import no NumPy or trimesh, so a batch with nothing to do
-    still starts fast (module header of batch.py).
-    """
-    from .app import build_options as build
-
-    return build(lods, split, nseg, weights, preset, quantize)
+    """The same options as ``convert``'s flags (``params.build_options``)."""
+    return params.build_options(lods, split, nseg, weights, preset, quantize)
 
 
 def _mb(n: int) -> str:
@@ -133,33 +115,19 @@ def batch_command(
     output: Path = typer.Option(
         ..., "-o", "--output", help="Output folder: mirrors the source tree, holds index.sqlite."
     ),
-    lods: str = typer.Option(
-        "7,20,50", "--lods", help="Budgets: most d-cylinders per LOD, comma separated."
-    ),
-    workers: int = typer.Option(
-        0, "--workers", "-j", help="Local worker processes (0: one per CPU core)."
-    ),
-    scheduler: Optional[str] = typer.Option(
-        None, "--scheduler", help="Run on a Dask cluster: tcp://HOST:PORT of its scheduler."
-    ),
+    lods: str = params.lods(),
+    workers: int = params.workers(),
+    scheduler: Optional[str] = params.scheduler(),
     render: bool = typer.Option(
         False, "--render", help="Also render poster, contact sheet and turntable per model."
     ),
-    split: bool = typer.Option(False, "--split", help="Also write one glb per LOD."),
-    nseg: Optional[int] = typer.Option(
-        None, "--nseg", help="Segments around the widest part's rings (default 12)."
-    ),
-    preset: str = typer.Option(
-        "default", "--preset", help="default, or paper: the paper's exact method."
-    ),
-    quantize: Optional[bool] = typer.Option(
-        None, "--quantize/--no-quantize", help="KHR_mesh_quantization (default: as convert)."
-    ),
-    weights: Optional[str] = typer.Option(None, "--weights", help="Error weights W1,W2,W3."),
-    timeout: float = typer.Option(300.0, "--timeout", help="Per-model time limit, seconds."),
-    memory: str = typer.Option(
-        "4G", "--memory", help="Address-space limit per worker process (0: none)."
-    ),
+    split: bool = params.split(),
+    nseg: Optional[int] = params.nseg(),
+    preset: str = params.preset(),
+    quantize: bool = params.quantize(),
+    weights: Optional[str] = params.weights(),
+    timeout: float = params.timeout(),
+    memory: str = params.memory(),
     force: bool = typer.Option(False, "--force", help="Convert everything again."),
     retry_failed: bool = typer.Option(
         False, "--retry-failed", help="Convert models that failed before again."
@@ -167,74 +135,61 @@ def batch_command(
     rehash: bool = typer.Option(
         False, "--rehash", help="Hash every source, even those whose size and mtime did not change."
     ),
-    quiet: bool = typer.Option(False, "-q", "--quiet", help="Print nothing but failures."),
+    quiet: bool = params.quiet("failures"),
 ) -> None:
     """Convert a whole library in parallel, incrementally, with an SQLite index."""
-    import os
-
     from ..batch.coordinator import run_batch
 
-    if timeout <= 0:
-        raise InputError("--timeout", f"must be positive, got {timeout:g}")
-    if workers < 0:
-        raise InputError("--workers", f"must be 0 (one per core) or more, got {workers}")
-    options = build_options(lods, split, nseg, weights, preset, quantize)
-    reporter = _Reporter(quiet, "convert")
-    try:
-        summary = run_batch(src, output, options, render=render, workers=workers or os.cpu_count() or 1,
-                            scheduler=scheduler, time_limit=timeout, memory_limit=_memory(memory),
-                            force=force, retry_failed=retry_failed, rehash=rehash,
-                            on_plan=reporter.plan, on_result=reporter.result)  # fmt: skip
-    finally:
-        reporter.close()
-    _finish(summary, quiet, output, "converted")
+    flags = (lods, split, nseg, weights, preset, quantize)
+    run = partial(run_batch, src, output, render=render, force=force, retry_failed=retry_failed,
+                  rehash=rehash)  # fmt: skip
+    _execute(run, flags, workers, scheduler, timeout, memory, quiet, output, "convert")
 
 
 def relod_command(
     library: Path = typer.Argument(
         ..., help="An output folder of `gltf-thumbs batch` (holds index.sqlite)."
     ),
-    lods: str = typer.Option(..., "--lods", help="New budgets, comma separated."),
-    workers: int = typer.Option(
-        0, "--workers", "-j", help="Local worker processes (0: one per CPU core)."
-    ),
-    scheduler: Optional[str] = typer.Option(
-        None, "--scheduler", help="Run on a Dask cluster: tcp://HOST:PORT."
-    ),
-    split: bool = typer.Option(False, "--split", help="Also write one glb per LOD."),
-    nseg: Optional[int] = typer.Option(
-        None, "--nseg", help="Segments around the widest part's rings (default 12)."
-    ),
-    preset: str = typer.Option(
-        "default", "--preset", help="default, or paper: the paper's exact method."
-    ),
-    quantize: Optional[bool] = typer.Option(
-        None, "--quantize/--no-quantize", help="KHR_mesh_quantization (default: as convert)."
-    ),
-    weights: Optional[str] = typer.Option(None, "--weights", help="Error weights W1,W2,W3."),
+    lods: str = params.lods(required=True, new=True),
+    workers: int = params.workers(),
+    scheduler: Optional[str] = params.scheduler(),
+    split: bool = params.split(),
+    nseg: Optional[int] = params.nseg(),
+    preset: str = params.preset(),
+    quantize: bool = params.quantize(),
+    weights: Optional[str] = params.weights(),
     render: Optional[bool] = typer.Option(
         None, "--render/--no-render", help="Render again (default: as the batch did)."
     ),
-    timeout: float = typer.Option(300.0, "--timeout", help="Per-model time limit, seconds."),
-    memory: str = typer.Option(
-        "4G", "--memory", help="Address-space limit per worker process (0: none)."
-    ),
-    quiet: bool = typer.Option(False, "-q", "--quiet", help="Print nothing but failures."),
+    timeout: float = params.timeout(),
+    memory: str = params.memory(),
+    quiet: bool = params.quiet("failures"),
 ) -> None:
     """New LODs for a whole converted library from its stored parts descriptors (no sources)."""
-    import os
-
     from ..batch.coordinator import run_relod
 
-    options = build_options(lods, split, nseg, weights, preset, quantize)
-    reporter = _Reporter(quiet, "relod")
+    flags = (lods, split, nseg, weights, preset, quantize)
+    run = partial(run_relod, library, render=render)
+    _execute(run, flags, workers, scheduler, timeout, memory, quiet, library, "relod")
+
+
+def _execute(run, flags: tuple, workers: int, scheduler: str | None, timeout: float, memory: str,
+             quiet: bool, out: Path, verb: str) -> None:  # fmt: skip
+    """Check the flags, call ``run(options, **engine arguments)`` with a progress
+    reporter, print the summary and exit with the run's code."""
+    import os
+
+    params.check_limits(timeout, workers)
+    options = build_options(*flags)
+    memory_limit = params.parse_memory(memory)
+    reporter = _Reporter(quiet, verb)
     try:
-        summary = run_relod(library, options, workers=workers or os.cpu_count() or 1, scheduler=scheduler,
-                            time_limit=timeout, memory_limit=_memory(memory), render=render,
-                            on_plan=reporter.plan, on_result=reporter.result)  # fmt: skip
+        summary = run(options, workers=workers or os.cpu_count() or 1, scheduler=scheduler,
+                      time_limit=timeout, memory_limit=memory_limit, on_plan=reporter.plan,
+                      on_result=reporter.result)  # fmt: skip
     finally:
         reporter.close()
-    _finish(summary, quiet, library, "regenerated")
+    _finish(summary, quiet, out, "converted" if verb == "convert" else "regenerated")
 
 
 def register(app: typer.Typer) -> None:

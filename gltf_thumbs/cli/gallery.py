@@ -1,4 +1,4 @@
-"""The ``gltf-thumbs gallery`` command; the lead's cli.py calls ``register(app)``.
+"""The ``gltf-thumbs gallery`` command; cli/app.py calls ``register(app)``.
 
 Thin: flags map onto ``GalleryOptions``; bad input raises ``InputError``
 (the app prints ``error: FILE: REASON``, exit 2, and writes nothing).
@@ -9,6 +9,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+
+from ..options import GalleryOptions
+from . import params
+
+_G = GalleryOptions()
 
 
 def gallery_command(
@@ -21,7 +26,7 @@ def gallery_command(
     title: str | None = typer.Option(None, "--title", help="page title; default the folder's name"),
     no_render: bool = typer.Option(False, "--no-render", help="do not render missing posters"),
     cell: int = typer.Option(
-        200, "--cell", min=80, max=1024, help="smallest thumbnail width, CSS pixels"
+        _G.cell, "--cell", min=80, max=1024, help="smallest thumbnail width, CSS pixels"
     ),
     compact: bool = typer.Option(
         False,
@@ -29,16 +34,16 @@ def gallery_command(
         help="one-line captions, details on hover: with --cell 115, 100 thumbnails fit a 1920x1080 window",
     ),
     sprite: int = typer.Option(
-        128,
+        _G.sprite_size,
         "--strip",
         min=0,
         max=512,
         help="side of a frame of the 2D turntable strip, pixels (0: no strips)",
     ),
-    quiet: bool = typer.Option(False, "-q", "--quiet", help="print nothing but errors"),
+    quiet: bool = params.quiet(),
 ) -> None:
     """Write a static HTML gallery of turnable 3D thumbnails (works from file://)."""
-    from ..gallery.page import GalleryOptions, build_gallery
+    from ..gallery.page import build_gallery
 
     out = output if output is not None else folder / "index.html"
     opts = GalleryOptions(title=title, render_missing=not no_render, cell=cell, compact=compact,

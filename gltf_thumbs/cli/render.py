@@ -1,4 +1,4 @@
-"""The ``gltf-thumbs render`` command; the lead's cli.py calls ``register(app)``.
+"""The ``gltf-thumbs render`` command; cli/app.py calls ``register(app)``.
 
 Thin: each flag maps onto a ``RenderOptions`` field or a ``write_fallbacks``
 argument. Bad input raises ``InputError`` (the app prints one line, exit 2);
@@ -13,6 +13,9 @@ from pathlib import Path
 import typer
 
 from ..errors import InputError
+from ..options import RenderOptions
+
+_R = RenderOptions()
 
 
 def render_command(
@@ -26,35 +29,34 @@ def render_command(
         help="LOD budget (e.g. 20) for frames, poster and animation; default: every LOD, poster of the finest",
     ),
     frames: int = typer.Option(
-        12, "--frames", min=1, max=360, help="views around the vertical (+Y) axis"
+        _R.frames, "--frames", min=1, max=360, help="views around the vertical (+Y) axis"
     ),
     size: int = typer.Option(
-        256, "--size", min=16, max=2048, help="image width and height, pixels"
+        _R.size, "--size", min=16, max=2048, help="image width and height, pixels"
     ),
     elevation: float = typer.Option(
-        20.0, "--elevation", min=-89.0, max=89.0, help="camera elevation, degrees"
+        _R.elevation, "--elevation", min=-89.0, max=89.0, help="camera elevation, degrees"
     ),
     azimuth: float = typer.Option(
-        30.0, "--azimuth", help="azimuth of frame 0, degrees (0 = from +Z)"
+        _R.azimuth, "--azimuth", help="azimuth of frame 0, degrees (0 = from +Z)"
     ),
     up: str = typer.Option(
-        "+y", "--up", help="the model's vertical axis: +y (glTF) | +z | -z | +x | -x | -y"
+        _R.up, "--up", help="the model's vertical axis: +y (glTF) | +z | -z | +x | -x | -y"
     ),
-    background: str = typer.Option("white", "--background", help="white | transparent"),
+    background: str = typer.Option(_R.background, "--background", help="white | transparent"),
     compare: Path = typer.Option(
         None, "--compare", help="a source model to render beside the thumbnail with the same camera"
     ),
     animation: str = typer.Option("webp", "--animation", help="webp | gif"),
-    backend: str = typer.Option("auto", "--backend", help="auto | osmesa | egl"),
+    backend: str = typer.Option(_R.backend, "--backend", help="auto | osmesa | egl"),
 ) -> None:
     """Render turntable PNGs, a poster, a contact sheet and an animation (headless)."""
     from ..renderer import backend as render_backend
-    from ..renderer.draw import RenderOptions
     from ..renderer.fallbacks import write_fallbacks
 
     try:
         _check_choices(background, animation, backend, up)
-        opts = replace(RenderOptions(), frames=frames, size=size, elevation=elevation,
+        opts = replace(_R, frames=frames, size=size, elevation=elevation,
                        azimuth=azimuth, background=background, backend=backend, up=up)  # fmt: skip
         which = int(lod) if lod is not None and lod.isdigit() else lod
         result = write_fallbacks(
@@ -87,7 +89,7 @@ def _check_choices(background: str, animation: str, backend: str, up: str) -> No
 
 
 def _fail(exc: InputError) -> None:
-    """One line on stderr, exit 2 (the same as the lead's cli.fail)."""
+    """One line on stderr, exit 2 (the same as cli.app.fail)."""
     typer.echo(f"error: {exc.path}: {exc.reason}", err=True)
     raise typer.Exit(exc.exit_code) from None
 

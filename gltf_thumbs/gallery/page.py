@@ -175,6 +175,7 @@ from .. import __version__
 from ..errors import InputError
 from ..gltf.glb import read_glb, write_atomic
 from ..gltf.summary import summary
+from ..options import GalleryOptions, RenderOptions
 
 WEB = Path(__file__).resolve().parent / "web"
 ASSETS = (
@@ -187,18 +188,7 @@ ASSETS = (
     "vendor/LICENSE.three.txt",
 )
 SPLIT = re.compile(r"\.lod\d+\.glb$", re.IGNORECASE)
-RENDER_AZIMUTH, RENDER_FRAMES = 30.0, 12  # render.RenderOptions defaults
-
-
-@dataclass(frozen=True)
-class GalleryOptions:
-    title: str | None = None  # default: the folder's name
-    render_missing: bool = True  # render posters that are missing
-    poster_size: int = 256
-    elevation: float = 20.0  # initial view elevation (the renderer's default)
-    cell: int = 200  # smallest cell width, CSS pixels
-    compact: bool = False  # one-line captions, details on hover (see the header)
-    sprite_size: int = 128  # side of one turntable frame in the 2D strip, pixels (0: no strips)
+RENDER_AZIMUTH, RENDER_FRAMES = RenderOptions.azimuth, RenderOptions.frames
 
 
 @dataclass

@@ -43,37 +43,15 @@ Decisions (measured on the 2-core build machine, llvmpipe):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
+from ..options import RenderOptions
 from . import backend as render_backend
-from .model import RenderLod, RenderModel, load_model
+from .model import RenderLod, RenderModel
 
 BACKGROUNDS = ("white", "transparent")
-
-
-@dataclass(frozen=True)
-class RenderOptions:
-    """Every knob of the renderer, with its defaults (CLI and API build on it)."""
-
-    frames: int = 12
-    size: int = 256  # output width and height, pixels
-    elevation: float = 20.0  # camera above the horizon, degrees
-    azimuth: float = 30.0  # azimuth of frame 0, degrees (0 = from +Z)
-    up: str = "+y"  # the model's vertical axis: +y (glTF) or +z, -z, +x, -x, -y
-    background: str = "white"  # or "transparent"
-    backend: str = "auto"  # see render_backend.py
-    supersample: int = 2  # render at size*supersample, box-filter down
-    yfov: float = 30.0  # vertical field of view, degrees
-    margin: float = 0.04  # share of the half-image kept free around the box
-    outline: float = 0.55  # darkening of part and depth edges, 0 = none
-    ambient: float = 0.35
-    key_light: float = 2.4
-    fill_light: float = 0.9
-    metallic: float = 0.0
-    roughness: float = 0.75
 
 
 @dataclass(frozen=True)
