@@ -65,9 +65,10 @@ def main() -> None:
     import pyrender  # noqa: F401
 
     t_import = time.perf_counter() - t0
+    from gltf_thumbs.gltf.container import read_gltf
     from gltf_thumbs.renderer import render
     from gltf_thumbs.renderer.fallbacks import write_fallbacks
-    from gltf_thumbs.renderer.model import _read_gltf_json, load_model
+    from gltf_thumbs.renderer.model import load_model
 
     print(f"backend {args.backend}, {args.frames} frames of {args.size} px, LOD {args.lod}, "
           f"median of {args.repeat}; pyrender import {t_import:.2f} s (once per process)")  # fmt: skip
@@ -80,7 +81,7 @@ def main() -> None:
     for glb in _inputs(args):
         lod = load_model(glb).lod(int(args.lod) if args.lod.isdigit() else args.lod)
         tris = sum(len(p.faces) for p in lod.parts)
-        doc, _ = _read_gltf_json(glb)
+        doc, _ = read_gltf(glb)
         scene = next((s for s in doc["scenes"] if s.get("name") == lod.name), {})
         cyl = (scene.get("extras") or {}).get("gltf_thumbs", {}).get("count", "?")
 

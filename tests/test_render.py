@@ -60,7 +60,7 @@ def test_missing_lod_is_an_input_error(glb):
 
 
 def test_strips_and_fans():
-    from gltf_thumbs.renderer.model import _triangles
+    from gltf_thumbs.gltf.container import triangles as _triangles
 
     strip = np.array([0, 1, 2, 3, 3, 4, 4, 5, 6], np.uint32)  # two strips joined by degenerates
     tris = _triangles(strip, 5)

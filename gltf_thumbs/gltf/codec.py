@@ -29,6 +29,7 @@ import numpy as np
 
 from ..options import DESCRIPTOR_VERSION, EXTRAS_KEY
 from ..types import DCylinder, Part, PartsDescriptor, Thumbnail
+from .container import BufferBuilder as Blob
 
 SLICE_COLUMNS = ["cy", "cz", "rw", "rh"]
 FRAME_COLUMNS = (
@@ -40,31 +41,6 @@ FRAME_COLUMNS = (
 )
 COUNT_COLUMNS = ["slices", "samples"]
 CYLINDER_COLUMNS = ["part", "first", "last"]
-
-
-class Blob:
-    """Binary buffer under construction: aligned bufferViews appended in order."""
-
-    def __init__(self) -> None:
-        self.data = bytearray()
-        self.views: list[dict] = []
-
-    def add(self, array: np.ndarray, target: int | None = None) -> int:
-        """Append ``array``'s bytes as a new bufferView; returns its index."""
-        while len(self.data) % 4:
-            self.data.append(0)
-        raw = np.ascontiguousarray(array).tobytes()
-        view = {"buffer": 0, "byteOffset": len(self.data), "byteLength": len(raw)}
-        if target is not None:
-            view["target"] = target
-        self.data.extend(raw)
-        self.views.append(view)
-        return len(self.views) - 1
-
-    def padded(self) -> bytes:
-        while len(self.data) % 4:
-            self.data.append(0)
-        return bytes(self.data)
 
 
 def _short(values) -> np.ndarray:

@@ -3,33 +3,20 @@
 Public: ``write_glb(path, descriptor, geometry, source)``, ``glb_bytes(...)``,
 ``read_glb(path) -> GlbContents``, ``write_atomic(path, data)``.
 
-Layout (docs/descriptor.md has the whole contract):
-- every LOD is a scene named ``lod<budget>``, scenes in increasing budget;
-  the default scene is the finest LOD;
-- a scene has one root node ``lod<budget>``; its children are one node per
-  part, ``lod<budget>/part<NN>`` (part 00 is the main body), each with an
-  unnamed mesh of one triangle-strip primitive (mode 5);
-- one material per part (``part<NN>``), the same in every LOD, coloured
-  from a palette so parts are told apart in any viewer;
-- one POSITION and one NORMAL accessor for the whole file (one interleaved
-  bufferView); every primitive has its own index accessor into it (unsigned
-  byte when the file has < 256 vertices, else unsigned short, else unsigned
-  int), all in one index bufferView. Measured on Princeton 1 (14 parts):
-  the LOD 7 --split file 7240 -> 5728 bytes, LOD 20 14404 -> 11956, the
-  whole glb 35492 -> 34404 (per-part accessors were ~190 bytes of JSON
-  each; the cost is uint16 indices where a part alone fitted in uint8);
-- the parts descriptor is in the root ``extras.gltf_thumbs``, each LOD's
-  thumbnail descriptor in its scene's ``extras.gltf_thumbs``.
-
-The GLB is assembled here (JSON chunk + BIN chunk, 4-byte aligned) rather
-than through pygltflib's object model: the layout above is all we write, and
-building the dict directly keeps the bytes under our control. pygltflib is
-used to read files back (``read_glb``) and in the tests.
+Every LOD is a scene ``lod<budget>`` (increasing budget, the finest is the
+default) whose root node holds one node per part; each part of a LOD is one
+triangle-strip primitive with one material per part. One POSITION/NORMAL
+accessor pair serves the whole file; a mesh is shared by the LODs that draw
+the same triangles. The parts descriptor sits in the root extras, each LOD's
+thumbnail descriptor in its scene's extras (``codec``). The JSON is built as
+a dict and packed by ``container.pack_glb``, which keeps the bytes under our
+control; files are read back through ``container`` as well.
+docs/descriptor.md is the contract; docs/decisions/gltf.md has the layout's
+measurements.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import struct
 import tempfile
@@ -39,17 +26,27 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from .codec import Blob, decode_parts, decode_thumbnail, encode_parts, encode_thumbnail
 from ..errors import InputError
 from ..options import DESCRIPTOR_VERSION, EXTRAS_KEY
 from ..types import Geometry, PartGeometry, PartsDescriptor, Thumbnail
+from .codec import Blob, decode_parts, decode_thumbnail, encode_parts, encode_thumbnail
+from .container import (
+    ARRAY_BUFFER,
+    BYTE,
+    COMPONENT_DTYPE,
+    ELEMENT_ARRAY_BUFFER,
+    FLOAT,
+    SHORT,
+    TYPE_WIDTH,
+    UBYTE,
+    UINT,
+    USHORT,
+    Accessors,
+    pack_glb,
+    unpack_glb,
+)
 
-ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
-FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
-BYTE, SHORT = 5120, 5122
-# accessor componentType -> NumPy dtype, and accessor type -> components
-COMPONENT_DTYPE = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
-TYPE_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
+__all__ = ["COMPONENT_DTYPE", "TYPE_WIDTH", "pack_glb", "glb_bytes", "read_glb", "write_glb"]
 
 # body first, then well separated hues (Tableau-like), readable at 128 px
 PALETTE = [
@@ -91,14 +88,13 @@ def glb_bytes(
     thumbs = [t for t in geometry.thumbnails if budgets is None or t.budget in budgets]
     thumbs.sort(key=lambda t: t.budget)
     blob = Blob()
-    accessors: list[dict] = []
     gltf: dict = {
         "asset": {"version": "2.0", "generator": f"gltf-thumbs {__version__}"},
         "scenes": [],
         "nodes": [],
         "meshes": [],
         "materials": [],
-        "accessors": accessors,
+        "accessors": [],
         "bufferViews": blob.views,
         "buffers": [],
     }
@@ -106,50 +102,70 @@ def glb_bytes(
         gltf["extras"] = {EXTRAS_KEY: encode_parts(descriptor, blob, source, settings)}
 
     shown = sorted({p for t in thumbs for p in t.parts_kept})
-    by_part = {g.part: g for g in geometry.parts}
-    material_of = {p: i for i, p in enumerate(shown)}
     gltf["materials"] = [_material(p) for p in shown]
-
     # a file of some LODs only (--split) keeps only the vertices they use
+    by_part = {g.part: g for g in geometry.parts}
     by_part = {p: _used_only(by_part[p], [t.budget for t in thumbs]) for p in shown}
-    # one interleaved vertex bufferView and ONE POSITION/NORMAL accessor pair
-    # for the whole file: every part of every LOD indexes into it (a part's
-    # strip indices are offset by where its vertices start). Per-part
-    # accessors cost ~190 bytes of JSON each (min/max, offsets): 12 of the 21
-    # accessors of a 7-part LOD file.
+    base, dequant = _vertex_accessors(gltf, blob, [by_part[p] for p in shown], quantize)
+    _lod_scenes(gltf, blob, thumbs, by_part, base, dequant)
+    gltf["scene"] = len(gltf["scenes"]) - 1  # the finest LOD
+    data = blob.padded()
+    gltf["buffers"].append({"byteLength": len(data)})
+    return pack_glb(gltf, data)
+
+
+def _vertex_accessors(gltf: dict, blob: Blob, parts: list[PartGeometry], quantize: bool):
+    """Append the file's one POSITION (0) and NORMAL (1) accessor of ``parts``' vertices.
+
+    One interleaved vertex bufferView for the whole file: every part of every
+    LOD indexes into it (a part's strip indices are offset by where its
+    vertices start; per-part accessors cost ~190 bytes of JSON each). Returns
+    (part -> first vertex, the LOD root nodes' dequantization translation and
+    scale, empty without ``quantize``).
+    """
     base: dict[int, int] = {}
     n_vertices = 0
-    for p in shown:
-        base[p] = n_vertices
-        n_vertices += len(by_part[p].positions)
-    stride = 12 if quantize else 24
-    dequant: dict = {}  # the LOD root nodes' translation and scale
-    if shown:
-        positions = np.concatenate([by_part[p].positions for p in shown]).astype(np.float64)
-        normals = np.concatenate([by_part[p].normals for p in shown])
-        if quantize:
-            lo, hi = positions.min(axis=0), positions.max(axis=0)
-            center = np.array([_f32(v) for v in (lo + hi) / 2])
-            scale = _f32(max(float((hi - lo).max()), 1e-30) / 65534)
-            dequant = {"translation": [float(v) for v in center], "scale": [scale] * 3}
-            rows, pos_min, pos_max = _quantized(positions, normals, center, scale)
-            pos_type, nrm_type, nrm_norm = SHORT, BYTE, {"normalized": True}
-            gltf["extensionsUsed"] = gltf["extensionsRequired"] = ["KHR_mesh_quantization"]
-        else:
-            rows = np.concatenate([positions, normals], axis=1).astype(np.float32).view(np.uint8)
-            pos_min = [_f32(v) for v in positions.min(axis=0)]
-            pos_max = [_f32(v) for v in positions.max(axis=0)]
-            pos_type, nrm_type, nrm_norm = FLOAT, FLOAT, {}
-        vertex_view = blob.add(np.ascontiguousarray(rows), ARRAY_BUFFER)
-        blob.views[vertex_view]["byteStride"] = stride
-        accessors.append({"bufferView": vertex_view, "componentType": pos_type, "count": n_vertices,
-                          "type": "VEC3", "min": pos_min, "max": pos_max})  # fmt: skip
-        accessors.append({"bufferView": vertex_view, "byteOffset": 8 if quantize else 12,
-                          "componentType": nrm_type, **nrm_norm, "count": n_vertices, "type": "VEC3"})  # fmt: skip
-    attributes = {"POSITION": 0, "NORMAL": 1}
+    for g in parts:
+        base[g.part] = n_vertices
+        n_vertices += len(g.positions)
+    if not parts:
+        return base, {}
+    dequant: dict = {}
+    positions = np.concatenate([g.positions for g in parts]).astype(np.float64)
+    normals = np.concatenate([g.normals for g in parts])
+    if quantize:
+        lo, hi = positions.min(axis=0), positions.max(axis=0)
+        center = np.array([_f32(v) for v in (lo + hi) / 2])
+        scale = _f32(max(float((hi - lo).max()), 1e-30) / 65534)
+        dequant = {"translation": [float(v) for v in center], "scale": [scale] * 3}
+        rows, pos_min, pos_max = _quantized(positions, normals, center, scale)
+        pos_type, nrm_type, nrm_norm = SHORT, BYTE, {"normalized": True}
+        gltf["extensionsUsed"] = gltf["extensionsRequired"] = ["KHR_mesh_quantization"]
+    else:
+        rows = np.concatenate([positions, normals], axis=1).astype(np.float32).view(np.uint8)
+        pos_min = [_f32(v) for v in positions.min(axis=0)]
+        pos_max = [_f32(v) for v in positions.max(axis=0)]
+        pos_type, nrm_type, nrm_norm = FLOAT, FLOAT, {}
+    vertex_view = blob.add(np.ascontiguousarray(rows), ARRAY_BUFFER)
+    blob.views[vertex_view]["byteStride"] = 12 if quantize else 24
+    gltf["accessors"].append({"bufferView": vertex_view, "componentType": pos_type,
+                              "count": n_vertices, "type": "VEC3", "min": pos_min, "max": pos_max})  # fmt: skip
+    gltf["accessors"].append({"bufferView": vertex_view, "byteOffset": 8 if quantize else 12,
+                              "componentType": nrm_type, **nrm_norm, "count": n_vertices, "type": "VEC3"})  # fmt: skip
+    return base, dequant
 
-    # one index bufferView; identical LOD meshes are shared
+
+def _lod_scenes(gltf, blob: Blob, thumbs, by_part, base: dict, dequant: dict) -> None:
+    """Append one scene per LOD: root node, one node per part, its strip mesh.
+
+    All index data goes in one bufferView; identical LOD meshes are shared.
+    """
+    n_vertices = gltf["accessors"][0]["count"] if gltf["accessors"] else 0
+    accessors = gltf["accessors"]
+    material_of = {p: i for i, p in enumerate(sorted(by_part))}
+    attributes = {"POSITION": 0, "NORMAL": 1}
     ctype, dtype = _index_type(n_vertices)
+    itemsize = np.dtype(dtype).itemsize
     index_chunks: list[bytes] = []
     index_size = 0
     pending: list[dict] = []
@@ -162,12 +178,10 @@ def glb_bytes(
             key = (p, raw)
             if key not in mesh_of:
                 acc = {"bufferView": -1, "byteOffset": index_size, "componentType": ctype,
-                       "count": len(raw) // np.dtype(dtype).itemsize, "type": "SCALAR"}  # fmt: skip
+                       "count": len(raw) // itemsize, "type": "SCALAR"}  # fmt: skip
                 accessors.append(acc)
                 pending.append(acc)
-                pad = (
-                    -len(raw) % np.dtype(dtype).itemsize
-                )  # accessor offsets: multiples of the size
+                pad = -len(raw) % itemsize  # accessor offsets: multiples of the size
                 index_chunks += [raw, b"\x00" * pad]
                 index_size += len(raw) + pad
                 prim = {"attributes": attributes, "indices": len(accessors) - 1,
@@ -183,10 +197,6 @@ def glb_bytes(
         view = blob.add(np.frombuffer(b"".join(index_chunks), np.uint8), ELEMENT_ARRAY_BUFFER)
         for acc in pending:
             acc["bufferView"] = view
-    gltf["scene"] = len(gltf["scenes"]) - 1  # the finest LOD
-    data = blob.padded()
-    gltf["buffers"].append({"byteLength": len(data)})
-    return pack_glb(gltf, data)
 
 
 def _used_only(g: PartGeometry, budgets: list[int]) -> PartGeometry:
@@ -241,18 +251,6 @@ def _f32(value: float) -> float:
     return float(str(np.float32(value)))
 
 
-def pack_glb(gltf: dict, data: bytes) -> bytes:
-    """GLB container: header, JSON chunk (space padded), BIN chunk (zero padded)."""
-    js = json.dumps(gltf, separators=(",", ":")).encode()
-    js += b" " * (-len(js) % 4)
-    data = data + b"\x00" * (-len(data) % 4)
-    total = 12 + 8 + len(js) + (8 + len(data) if data else 0)
-    out = struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<II", len(js), 0x4E4F534A) + js
-    if data:
-        out += struct.pack("<II", len(data), 0x004E4942) + data
-    return out
-
-
 def write_atomic(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename."""
     path = Path(path)
@@ -295,22 +293,7 @@ class GlbContents:
 
     def accessor(self, index: int) -> np.ndarray:
         """The data of accessor ``index`` (tightly packed or strided) as an array."""
-        acc = self.gltf["accessors"][index]
-        view = self.gltf["bufferViews"][acc["bufferView"]]
-        dtype = np.dtype(COMPONENT_DTYPE[acc["componentType"]])
-        width = TYPE_WIDTH[acc["type"]]
-        stride = view.get("byteStride", dtype.itemsize * width)
-        start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
-        rows = np.ndarray(
-            (acc["count"], width),
-            dtype,
-            self.binary,
-            offset=start,
-            strides=(stride, dtype.itemsize),
-        )
-        if acc.get("normalized") and dtype.kind in "iu":  # KHR_mesh_quantization
-            rows = np.maximum(rows.astype(np.float32) / np.iinfo(dtype).max, -1.0)
-        return rows.copy() if width > 1 else rows[:, 0].copy()
+        return Accessors(self.gltf, self.binary).read(index)
 
 
 def read_glb(path: str | os.PathLike, require_descriptor: bool = True) -> GlbContents:
@@ -322,30 +305,11 @@ def read_glb(path: str | os.PathLike, require_descriptor: bool = True) -> GlbCon
     if len(raw) < 20 or raw[:4] != b"glTF":
         raise InputError(path, "is not a glb file (no glTF magic bytes)")
     try:
-        _, version, total = struct.unpack("<4sII", raw[:12])
-        js_len, js_type = struct.unpack("<II", raw[12:20])
-        gltf = json.loads(raw[20 : 20 + js_len])
-        bin_chunk = b""
-        off = 20 + js_len
-        if off + 8 <= len(raw):
-            bin_len, bin_type = struct.unpack("<II", raw[off : off + 8])
-            if bin_type == 0x004E4942:
-                bin_chunk = raw[off + 8 : off + 8 + bin_len]
+        gltf, bin_chunk = unpack_glb(raw)
     except (struct.error, ValueError) as exc:
         raise InputError(path, f"is a damaged glb: {exc}") from None
-    extras = (gltf.get("extras") or {}).get(EXTRAS_KEY)
-    if extras is None:
-        if require_descriptor:
-            raise InputError(
-                path,
-                f"has no gltf-thumbs parts descriptor (extras.{EXTRAS_KEY}); was it written by gltf-thumbs?",
-            )
-    file_version = (extras or {}).get("version")
-    if extras is not None and str(file_version).split(".")[0] != DESCRIPTOR_VERSION.split(".")[0]:
-        raise InputError(
-            path,
-            f"descriptor version {file_version} is not supported (this is {DESCRIPTOR_VERSION})",
-        )
+    bin_chunk = bin_chunk or b""
+    extras = _parts_extras(path, gltf, require_descriptor)
     views = gltf.get("bufferViews", [])
 
     def view_bytes(i: int) -> bytes:
@@ -370,7 +334,26 @@ def read_glb(path: str | os.PathLike, require_descriptor: bool = True) -> GlbCon
         descriptor=descriptor,
         thumbnails=tuple(thumbs),
         source=(extras or {}).get("source", {}),
-        version=file_version,
+        version=(extras or {}).get("version"),
         size=len(raw),
         binary=bytes(bin_chunk),
     )
+
+
+def _parts_extras(path: Path, gltf: dict, require: bool) -> dict | None:
+    """The root ``extras.gltf_thumbs`` (None when absent and not ``require``d), version checked."""
+    extras = (gltf.get("extras") or {}).get(EXTRAS_KEY)
+    if extras is None:
+        if require:
+            raise InputError(
+                path,
+                f"has no gltf-thumbs parts descriptor (extras.{EXTRAS_KEY}); was it written by gltf-thumbs?",
+            )
+        return None
+    file_version = extras.get("version")
+    if str(file_version).split(".")[0] != DESCRIPTOR_VERSION.split(".")[0]:
+        raise InputError(
+            path,
+            f"descriptor version {file_version} is not supported (this is {DESCRIPTOR_VERSION})",
+        )
+    return extras

@@ -14,8 +14,9 @@ import os
 
 import numpy as np
 
-from ..stages.geometry import strip_to_triangles
-from .glb import COMPONENT_DTYPE, TYPE_WIDTH, read_glb
+from ..options import EXTRAS_KEY
+from .container import COMPONENT_DTYPE, TYPE_WIDTH, triangles
+from .glb import GlbContents, read_glb
 
 
 def summary(path: str | os.PathLike) -> dict:
@@ -25,31 +26,8 @@ def summary(path: str | os.PathLike) -> dict:
     by_budget = {t.budget: t for t in contents.thumbnails}
     lods = []
     for i, scene in enumerate(gltf.get("scenes", [])):
-        budget = ((scene.get("extras") or {}).get("gltf_thumbs") or {}).get("budget")
+        budget = ((scene.get("extras") or {}).get(EXTRAS_KEY) or {}).get("budget")
         t = by_budget.get(budget)
-        triangles = nbytes = 0
-        used: dict[tuple, set] = {}  # vertex attributes -> the indices drawn from them
-        for node_index in _scene_nodes(gltf, scene):
-            node = gltf["nodes"][node_index]
-            if "mesh" not in node:
-                continue
-            for prim in gltf["meshes"][node["mesh"]]["primitives"]:
-                idx = gltf["accessors"][prim["indices"]]
-                indices = contents.accessor(prim["indices"])
-                used.setdefault(tuple(sorted(prim["attributes"].items())), set()).update(
-                    np.unique(indices).tolist()
-                )
-                nbytes += _accessor_bytes(idx)
-                if prim.get("mode", 4) == 5:
-                    triangles += len(strip_to_triangles(indices))
-                else:
-                    triangles += idx["count"] // 3
-        vertices = sum(len(v) for v in used.values())
-        for attrs, v in used.items():
-            nbytes += len(v) * sum(
-                _accessor_bytes(gltf["accessors"][a]) // gltf["accessors"][a]["count"]
-                for _, a in attrs
-            )
         lods.append(
             {
                 "name": scene.get("name", f"scene{i}"),
@@ -58,29 +36,57 @@ def summary(path: str | os.PathLike) -> dict:
                 "parts_kept": list(t.parts_kept) if t else [],
                 "parts_dropped": list(t.parts_dropped) if t else [],
                 "error": t.error if t else float("nan"),
-                "vertices": vertices,
-                "triangles": triangles,
-                "geometry_bytes": nbytes,
+                **_scene_geometry(contents, scene),
             }
         )
     default = gltf.get("scene")
     return {
         "file": str(path),
         "bytes": contents.size,
-        "version": contents.version
-        or next(
-            (
-                ((s.get("extras") or {}).get("gltf_thumbs") or {}).get("version")
-                for s in gltf.get("scenes", [])
-            ),
-            None,
-        ),
+        "version": contents.version or _scene_version(gltf),
         "source": contents.source,
         "parts": len(desc.parts) if desc else 0,
         "slices": sum(p.n_slices for p in desc.parts) if desc else 0,
         "default_scene": gltf["scenes"][default].get("name") if default is not None else None,
         "lods": lods,
     }
+
+
+def _scene_geometry(contents: GlbContents, scene: dict) -> dict:
+    """Vertices, triangles and geometry bytes that ``scene`` draws."""
+    gltf = contents.gltf
+    n_triangles = nbytes = 0
+    used: dict[tuple, set] = {}  # vertex attributes -> the indices drawn from them
+    for node_index in _scene_nodes(gltf, scene):
+        node = gltf["nodes"][node_index]
+        if "mesh" not in node:
+            continue
+        for prim in gltf["meshes"][node["mesh"]]["primitives"]:
+            idx = gltf["accessors"][prim["indices"]]
+            indices = contents.accessor(prim["indices"])
+            used.setdefault(tuple(sorted(prim["attributes"].items())), set()).update(
+                np.unique(indices).tolist()
+            )
+            nbytes += _accessor_bytes(idx)
+            n_triangles += len(triangles(indices, prim.get("mode", 4)))
+    for attrs, v in used.items():
+        nbytes += len(v) * sum(
+            _accessor_bytes(gltf["accessors"][a]) // gltf["accessors"][a]["count"] for _, a in attrs
+        )
+    return {
+        "vertices": sum(len(v) for v in used.values()),
+        "triangles": n_triangles,
+        "geometry_bytes": nbytes,
+    }
+
+
+def _scene_version(gltf: dict) -> str | None:
+    """The thumbnail descriptors' version (a --split file has no parts descriptor)."""
+    for s in gltf.get("scenes", []):
+        version = ((s.get("extras") or {}).get(EXTRAS_KEY) or {}).get("version")
+        if version is not None:
+            return version
+    return None
 
 
 def _scene_nodes(gltf: dict, scene: dict) -> list[int]:

@@ -1,13 +1,12 @@
 """Read what the renderer draws: every LOD scene of a glb, or a source model.
 
-A glb's JSON and BIN chunks are parsed and its accessors decoded here, not
-through trimesh: ``trimesh.load(..., force='scene')`` of a glb places only the
-default scene's nodes in its scene graph (its geometry dict holds every mesh,
-but without the other scenes' nodes; checked with trimesh 5.2, see
-tests/test_render.py), and the converter writes one scene per LOD. Reading the accessors ourselves keeps the
-render a test of what is in the file: node transforms (matrix or TRS) are
-applied, each triangle primitive (list, strip or fan) becomes one ``RenderPart`` with its
-material's ``baseColorFactor`` (textures are ignored: thumbnails have none).
+A glb is read through ``gltf.container`` (chunks, accessors, strips), not
+trimesh: ``trimesh.load(..., force='scene')`` places only the default
+scene's nodes in its scene graph (checked with trimesh 5.2, see
+tests/test_render.py), and the converter writes one scene per LOD. Node
+transforms (matrix or TRS) are applied; each triangle primitive (list,
+strip or fan) becomes one ``RenderPart`` with its material's
+``baseColorFactor`` (textures are ignored: thumbnails have none).
 
 Source models (OBJ, OFF, PLY, STL, ...) are loaded with trimesh as one mesh
 (every piece concatenated) and drawn in one neutral clay colour; a closed
@@ -20,22 +19,17 @@ same camera; otherwise from the geometry of all scenes together.
 
 from __future__ import annotations
 
-import json
 import re
-import struct
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
+from ..gltf.container import Accessors, read_gltf, triangles
+from ..options import EXTRAS_KEY
 
-EXTRAS_KEY = "gltf_thumbs"
 SOURCE_COLOR = (0.72, 0.70, 0.66, 1.0)  # clay, linear RGBA
-
-_COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16,
-              5125: np.uint32, 5126: np.float32}  # fmt: skip
-_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 
 
 @dataclass(frozen=True)
@@ -128,47 +122,12 @@ def _load_source(path: Path) -> RenderModel:
     return RenderModel(str(path), (lod,), "source", lod.bounds)
 
 
-def _read_gltf_json(path: Path) -> tuple[dict, bytes | None]:
-    """The glTF JSON (dict) and the GLB binary chunk (None for .gltf).
-
-    Parsed here rather than with pygltflib: its dataclass decoding took 0.36 s
-    for a 3-LOD glb, more than the 12 frames of a turntable take to draw.
-    """
-    data = path.read_bytes()
-    if data[:4] != b"glTF":
-        if path.suffix.lower() == ".glb":
-            raise InputError(path, "not a GLB file (no 'glTF' magic)")
-        return json.loads(data.decode("utf-8")), None
-    if len(data) < 20:
-        raise InputError(path, "truncated GLB header")
-    version, length = struct.unpack_from("<II", data, 4)
-    if version != 2:
-        raise InputError(path, f"GLB version {version}, only 2 is supported")
-    pos, doc, blob = 12, None, None
-    while pos + 8 <= min(length, len(data)):
-        size, kind = struct.unpack_from("<II", data, pos)
-        chunk = data[pos + 8 : pos + 8 + size]
-        if len(chunk) < size:
-            raise InputError(path, "truncated GLB chunk")
-        if kind == 0x4E4F534A:  # JSON
-            doc = json.loads(chunk.decode("utf-8"))
-        elif kind == 0x004E4942 and blob is None:  # BIN
-            blob = bytes(chunk)
-        pos += 8 + size + (-size % 4)
-    if doc is None:
-        raise InputError(path, "GLB without a JSON chunk")
-    return doc, blob
-
-
 def _load_gltf(path: Path) -> RenderModel:
-    try:
-        gltf, blob = _read_gltf_json(path)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(path, f"cannot read as glTF: {exc}") from None
+    gltf, blob = read_gltf(path)
     scenes = gltf.get("scenes") or []
     if not scenes:
         raise InputError(path, "the file holds no scene")
-    reader = _Accessors(gltf, blob, path)
+    reader = Accessors(gltf, blob, path)
     lods = []
     for i, scene in enumerate(scenes):
         extras = scene.get("extras") if isinstance(scene.get("extras"), dict) else {}
@@ -235,7 +194,7 @@ def _node_matrix(node: dict) -> np.ndarray:
     return m
 
 
-def _collect(gltf: dict, reader: _Accessors, index: int, parent: np.ndarray, out: list, depth=0):
+def _collect(gltf: dict, reader: Accessors, index: int, parent: np.ndarray, out: list, depth=0):
     if depth > 64:
         raise InputError(reader.path, "node hierarchy deeper than 64 (a cycle?)")
     try:
@@ -255,7 +214,7 @@ def _collect(gltf: dict, reader: _Accessors, index: int, parent: np.ndarray, out
         _collect(gltf, reader, child, world, out, depth + 1)
 
 
-def _part(gltf: dict, reader: _Accessors, name: str, prim: dict, world: np.ndarray) -> RenderPart:
+def _part(gltf: dict, reader: Accessors, name: str, prim: dict, world: np.ndarray) -> RenderPart:
     attrs = prim["attributes"]
     pos = reader.read(attrs["POSITION"]).astype(np.float64)
     pos = pos @ world[:3, :3].T + world[:3, 3]
@@ -269,7 +228,7 @@ def _part(gltf: dict, reader: _Accessors, name: str, prim: dict, world: np.ndarr
         idx = reader.read(prim["indices"]).astype(np.uint32).reshape(-1)
     else:
         idx = np.arange(len(pos), dtype=np.uint32)
-    faces = _triangles(idx, prim.get("mode", 4))
+    faces = triangles(idx, prim.get("mode", 4))
     if len(faces) and faces.max() >= len(pos):
         raise InputError(reader.path, f"{name}: index out of range")
     if len(faces) and len(pos) > 2 * len(faces) + 3:
@@ -287,77 +246,3 @@ def _part(gltf: dict, reader: _Accessors, name: str, prim: dict, world: np.ndarr
         if "baseColorFactor" in pbr:
             color = np.asarray(pbr["baseColorFactor"], np.float32)
     return RenderPart(name, pos.astype(np.float32), normals, faces, color)
-
-
-def _triangles(idx: np.ndarray, mode: int) -> np.ndarray:
-    """(m, 3) uint32 triangles of a TRIANGLES (4), TRIANGLE_STRIP (5) or FAN (6) index list.
-
-    Strips flip the winding of every odd triangle; degenerate triangles (the
-    usual way to join strips) are dropped.
-    """
-    if mode == 4:
-        return idx[: len(idx) - len(idx) % 3].reshape(-1, 3)
-    if len(idx) < 3:
-        return np.zeros((0, 3), np.uint32)
-    if mode == 5:
-        tri = np.stack([idx[:-2], idx[1:-1], idx[2:]], axis=1)
-        odd = np.arange(len(tri)) % 2 == 1
-        tri[odd] = tri[odd][:, [1, 0, 2]]
-    else:
-        tri = np.stack([np.full(len(idx) - 2, idx[0]), idx[1:-1], idx[2:]], axis=1)
-    keep = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])
-    return np.ascontiguousarray(tri[keep])
-
-
-class _Accessors:
-    """Decode accessors (dense only) from the glb blob or data-URI/external buffers."""
-
-    def __init__(self, gltf: dict, blob: bytes | None, path: Path):
-        self.gltf, self.path = gltf, path
-        self._buffers: dict[int, bytes] = {}
-        self._blob = blob
-
-    def _buffer(self, i: int) -> bytes:
-        if i not in self._buffers:
-            uri = self.gltf["buffers"][i].get("uri")
-            if uri is None:
-                data = self._blob
-            elif uri.startswith("data:"):
-                import base64
-
-                data = base64.b64decode(uri.split(",", 1)[1])
-            else:
-                data = (self.path.parent / uri).read_bytes()
-            if data is None:
-                raise InputError(self.path, f"buffer {i} has no data")
-            self._buffers[i] = data
-        return self._buffers[i]
-
-    def read(self, index: int) -> np.ndarray:
-        try:
-            acc = self.gltf["accessors"][index]
-            dtype = np.dtype(_COMPONENT[acc["componentType"]])
-            width = _WIDTH[acc["type"]]
-            count = int(acc["count"])
-        except (KeyError, IndexError, TypeError):
-            raise InputError(self.path, f"accessor {index} is missing or malformed") from None
-        if "sparse" in acc:
-            raise InputError(self.path, f"accessor {index}: sparse accessors are not supported")
-        if acc.get("bufferView") is None:
-            return np.zeros((count, width), dtype).squeeze()
-        view = self.gltf["bufferViews"][acc["bufferView"]]
-        data = self._buffer(view["buffer"])
-        start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
-        stride = view.get("byteStride") or dtype.itemsize * width
-        need = start + stride * (count - 1) + dtype.itemsize * width
-        if count and need > len(data):
-            raise InputError(self.path, f"accessor {index} reads past the end of its buffer")
-        arr = np.lib.stride_tricks.as_strided(
-            np.frombuffer(data, np.uint8, count=len(data) - start, offset=start),
-            shape=(count, width * dtype.itemsize),
-            strides=(stride, 1),
-        )
-        out = np.ascontiguousarray(arr).view(dtype).reshape(count, width)
-        if acc.get("normalized") and dtype.kind in "iu":
-            out = out.astype(np.float32) / np.iinfo(dtype).max
-        return out[:, 0] if width == 1 else out

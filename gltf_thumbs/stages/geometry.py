@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..gltf.container import strip_to_triangles  # noqa: F401 (re-exported: the strips' reader)
 from ..options import GeometryOptions
 from ..types import Geometry, Part, PartGeometry, PartsDescriptor, Thumbnail
 
@@ -164,18 +165,6 @@ def segments_for(part: Part, diag: float, options: GeometryOptions = GeometryOpt
         return options.min_nseg
     n = int(np.ceil(np.pi / np.arccos(1 - options.sagitta_px / r_px)))
     return int(np.clip(n, options.min_nseg, options.nseg))
-
-
-def strip_to_triangles(strip: np.ndarray) -> np.ndarray:
-    """(t, 3) triangles of a glTF triangle strip, degenerate ones dropped."""
-    strip = np.asarray(strip).ravel()
-    if len(strip) < 3:
-        return np.zeros((0, 3), strip.dtype)
-    i = np.arange(len(strip) - 2)
-    odd = i % 2 == 1
-    tri = np.stack([strip[i], strip[i + 1 + odd], strip[i + 2 - odd]], 1)
-    keep = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])
-    return tri[keep]
 
 
 def _rings(

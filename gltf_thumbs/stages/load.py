@@ -31,6 +31,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from ..errors import InputError
+from ..gltf.container import unpack_glb
 from ..options import LoadOptions
 from ..types import Mesh
 
@@ -172,10 +173,7 @@ def _gltf_json(path: Path) -> dict:
     data = path.read_bytes()
     try:
         if data[:4] == b"glTF":
-            length, ctype = struct.unpack("<II", data[12:20])
-            if ctype != 0x4E4F534A:
-                raise ValueError("first chunk is not JSON")
-            return json.loads(data[20 : 20 + length])
+            return unpack_glb(data)[0]
         return json.loads(data)
     except (ValueError, struct.error, UnicodeDecodeError) as exc:
         raise InputError(path, f"is not valid glTF: {exc}") from None
