@@ -36,8 +36,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gltf_thumbs.stages.decompose.core import decompose  # noqa: E402
 from gltf_thumbs.options import DecomposeOptions  # noqa: E402
+from gltf_thumbs.stages.decompose.core import decompose  # noqa: E402
 from gltf_thumbs.types import Mesh  # noqa: E402
 
 
@@ -129,9 +129,9 @@ def thumbs_table(entries, corpus: Path, variants: list[tuple[str, DecomposeOptio
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import _quality_metrics as qm
 
-    from gltf_thumbs.stages.geometry import strip_to_triangles
     from gltf_thumbs.options import Options
     from gltf_thumbs.pipeline import convert
+    from gltf_thumbs.stages.geometry import strip_to_triangles
 
     lods = (7, 20, 50)
     print(

@@ -26,7 +26,7 @@ class LoadOptions:
 
 @dataclass(frozen=True)
 class DecomposeOptions:
-    """Decomposition knobs (gltf_thumbs/decompose.py has the method and the
+    """Decomposition knobs (docs/decisions/decompose.md has the method and the
     measurements behind each default). Areas are shares of the total area."""
 
     method: str = "concave-merge"  # the only method ("auto" means it too)
@@ -36,16 +36,16 @@ class DecomposeOptions:
     max_parts: int = 48
     seed: int = 0  # unused: the method is deterministic; kept for the interface
     # faces are grouped into about this many geodesic patches first (700: see
-    # decompose.py, 600-1500 measured)
+    # docs/decisions/decompose.md, 600-1500 measured)
     n_patches: int = 700
     # patches straddling a concave crease (a table leg under its top) are
     # split along it: the pieces left when the patch's dual edges bending
     # more than split_tau (1 - cos, concave) are cut, each of at least
     # split_frac x the mean patch area and facing more than split_bend
     # (1 - cos of the mean normals) away from the patch's largest piece,
-    # become patches (decompose.py step 2; split_tau 0 = off, the default:
+    # become patches (docs/decisions/decompose.md step 3; split_tau 0 = off:
     # 0.08 is measured better on RI and IoU but worse on the fourleg mean
-    # over patch layouts and on the bundled figure, see decompose.py)
+    # over patch layouts and on the bundled figure, see there)
     split_tau: float = 0.0
     split_frac: float = 0.2
     split_bend: float = 0.4

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from helpers import CORPUS  # ../shared/corpus or $GLTF_THUMBS_CORPUS
 
-from gltf_thumbs.stages.decompose.core import decompose
 from gltf_thumbs.errors import InputError
 from gltf_thumbs.options import DecomposeOptions
+from gltf_thumbs.stages.decompose.core import decompose
 from gltf_thumbs.types import Decomposition, Mesh
 
 # ---------------------------------------------------------------------------
@@ -297,7 +297,7 @@ def test_low_poly_legs_are_not_swallowed():
 def test_refine_is_conforming():
     """Edge splitting keeps a closed mesh closed (every edge in two faces),
     keeps the area and the winding, and leaves no edge longer than h."""
-    from gltf_thumbs.stages.decompose.patches import refine
+    from gltf_thumbs.stages.decompose.refine import refine
 
     v = np.array([[0, 0, 0], [4, 0, 0], [0, 1, 0], [0, 0, 1]], float)
     f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])

@@ -1,4 +1,4 @@
-"""Split bent parts into nearly straight ones (private helper of decompose).
+"""Split bent parts into nearly straight ones.
 
 The next stage slices each part along its first principal axis and fits
 one ellipse per slice; a part that bends (a tentacle, a tail, a U-shaped
@@ -8,7 +8,7 @@ from its attachment (or from one end, for a part attached to nothing or to
 several parts), and the skeleton polyline is split Douglas-Peucker style
 at its farthest point from the chord while that point lies farther than
 ``bend_tol`` x the chord length. A 90-degree elbow (0.5) or a U (more) is
-split; a 60-degree arc (0.13) is not.
+split; a 60-degree arc (0.13) is not. See docs/decisions/decompose.md.
 """
 
 from __future__ import annotations
@@ -16,6 +16,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
+
+from ...options import DecomposeOptions
+from .patches import PatchGraph
 
 
 def _dp_splits(c: np.ndarray, lo: int, hi: int, tol: float, min_bins: int, out: list) -> None:
@@ -48,23 +51,22 @@ def _dp_splits(c: np.ndarray, lo: int, hi: int, tol: float, min_bins: int, out: 
     _dp_splits(c, s, hi, tol, min_bins, out)
 
 
-def split_bent(pg: dict, reg: np.ndarray, thick: np.ndarray, o, total_area: float):
+def split_bent(
+    pg: PatchGraph, reg: np.ndarray, thick: np.ndarray, o: DecomposeOptions, total_area: float
+):
     """(p,) region per patch with bent elongated regions cut into straight runs.
 
-    pg    : patch graph (area, cen, ea, eb, L) from decompose._patch_graph
     reg   : (p,) region of each patch
     thick : (p,) local thickness (medial radius) of each patch
     Returns (new regions, number of cuts made).
     """
     reg = np.unique(reg, return_inverse=True)[1].ravel()
     n_reg = int(reg.max()) + 1
-    cen, area = pg["cen"], pg["area"]
-    ea, eb = pg["ea"], pg["eb"]
-    w = np.linalg.norm(cen[ea] - cen[eb], axis=1) + 1e-12
+    area = pg.area
+    w = np.linalg.norm(pg.centroid[pg.ea] - pg.centroid[pg.eb], axis=1) + 1e-12
     out = reg.copy()
     nxt = n_reg
     cuts = 0
-    ra, rb = reg[ea], reg[eb]
     # the main body is left whole when it has parts: its distance bins from
     # one end are bands across a fat body, not rings (a low-poly quadruped's
     # body came out in strips); a lone region (a snake, a bent pipe) is cut
@@ -78,56 +80,74 @@ def split_bent(pg: dict, reg: np.ndarray, thick: np.ndarray, o, total_area: floa
             or area[idx].sum() < 2 * o.min_part_area * total_area
         ):
             continue
-        loc = np.full(len(reg), -1)
-        loc[idx] = np.arange(idx.size)
-        inside = (ra == r) & (rb == r)
-        G = coo_matrix(
-            (w[inside], (loc[ea[inside]], loc[eb[inside]])), shape=(idx.size, idx.size)
-        ).tocsr()
-        border = ((ra == r) ^ (rb == r)) & ((ra == r) | (rb == r))
-        nb_regs = np.unique(np.where(ra[border] == r, rb[border], ra[border]))
-        if nb_regs.size == 1:
-            # a protrusion: distances from its attachment ring
-            src = np.unique(np.where(ra[border] == r, ea[border], eb[border]))
-            d = dijkstra(G, directed=False, indices=loc[src], min_only=True)
-        else:
-            # free or in a chain: from one end (double sweep)
-            d0 = dijkstra(G, directed=False, indices=0)
-            d0[~np.isfinite(d0)] = -1
-            d = dijkstra(G, directed=False, indices=int(np.argmax(d0)))
-        ok = np.isfinite(d)
-        if not ok.all():
+        d = _skeleton_distance(pg, reg, w, r, idx)
+        if d is None:
             continue  # disconnected region: leave it to the component split
-        length = float(d.max())
-        width = 2.0 * float(np.average(thick[idx], weights=area[idx]))
-        if length < o.bend_min_elongation * width:
+        cut = _bend_cuts(pg, thick, idx, d, o)
+        if cut is None:
             continue
-        nbins = int(np.clip(round(length / max(width, 1e-12)) * 2, 2 * o.bend_min_bins, 32))
-        b = np.minimum((d / length * nbins).astype(int), nbins - 1)
-        wa = area[idx]
-        cnt = np.bincount(b, weights=wa, minlength=nbins)
-        if (cnt <= 0).any():
-            continue
-        c = np.stack(
-            [np.bincount(b, weights=wa * cen[idx, i], minlength=nbins) for i in range(3)], 1
-        )
-        c /= cnt[:, None]
-        # a tube: each bin is a ring around its centroid, as wide as the part
-        # is thick. Bands at equal distance on a fat body (a low-poly capsule
-        # walked around its side) are not, and are left alone.
-        spread2 = np.bincount(b, weights=wa * ((cen[idx] - c[b]) ** 2).sum(1), minlength=nbins)
-        tb = np.bincount(b, weights=wa * thick[idx], minlength=nbins) / cnt
-        ring = np.median(np.sqrt(spread2 / cnt) / np.maximum(tb, 1e-300))
-        if ring > o.bend_max_spread:
-            continue
-        splits: list[int] = []
-        _dp_splits(c, 0, nbins - 1, o.bend_tol, o.bend_min_bins, splits)
-        if not splits:
-            continue
-        edges = np.sort(np.array(splits))
+        b, edges = cut
         seg = np.searchsorted(edges, b, side="right")
         for s in range(1, len(edges) + 1):
             out[idx[seg == s]] = nxt
             nxt += 1
         cuts += len(edges)
     return out, cuts
+
+
+def _skeleton_distance(pg: PatchGraph, reg, w, r: int, idx: np.ndarray):
+    """(len(idx),) geodesic distance over region ``r``'s patches ``idx``:
+    from its attachment ring when it touches one other region, else from
+    one end (double sweep); None when the region is disconnected."""
+    ea, eb = pg.ea, pg.eb
+    ra, rb = reg[ea], reg[eb]
+    loc = np.full(len(reg), -1)
+    loc[idx] = np.arange(idx.size)
+    inside = (ra == r) & (rb == r)
+    G = coo_matrix(
+        (w[inside], (loc[ea[inside]], loc[eb[inside]])), shape=(idx.size, idx.size)
+    ).tocsr()
+    border = ((ra == r) ^ (rb == r)) & ((ra == r) | (rb == r))
+    nb_regs = np.unique(np.where(ra[border] == r, rb[border], ra[border]))
+    if nb_regs.size == 1:
+        # a protrusion: distances from its attachment ring
+        src = np.unique(np.where(ra[border] == r, ea[border], eb[border]))
+        d = dijkstra(G, directed=False, indices=loc[src], min_only=True)
+    else:
+        # free or in a chain: from one end (double sweep)
+        d0 = dijkstra(G, directed=False, indices=0)
+        d0[~np.isfinite(d0)] = -1
+        d = dijkstra(G, directed=False, indices=int(np.argmax(d0)))
+    return d if np.isfinite(d).all() else None
+
+
+def _bend_cuts(pg: PatchGraph, thick, idx: np.ndarray, d: np.ndarray, o: DecomposeOptions):
+    """(bin of each patch (len(idx),), sorted split bins) for an elongated
+    tube whose skeleton (the centroids of distance bins) bends more than
+    ``bend_tol``; None for a part that is short, not a tube, or straight."""
+    cen, area = pg.centroid, pg.area
+    length = float(d.max())
+    width = 2.0 * float(np.average(thick[idx], weights=area[idx]))
+    if length < o.bend_min_elongation * width:
+        return None
+    nbins = int(np.clip(round(length / max(width, 1e-12)) * 2, 2 * o.bend_min_bins, 32))
+    b = np.minimum((d / length * nbins).astype(int), nbins - 1)
+    wa = area[idx]
+    cnt = np.bincount(b, weights=wa, minlength=nbins)
+    if (cnt <= 0).any():
+        return None
+    c = np.stack([np.bincount(b, weights=wa * cen[idx, i], minlength=nbins) for i in range(3)], 1)
+    c /= cnt[:, None]
+    # a tube: each bin is a ring around its centroid, as wide as the part
+    # is thick. Bands at equal distance on a fat body (a low-poly capsule
+    # walked around its side) are not, and are left alone.
+    spread2 = np.bincount(b, weights=wa * ((cen[idx] - c[b]) ** 2).sum(1), minlength=nbins)
+    tb = np.bincount(b, weights=wa * thick[idx], minlength=nbins) / cnt
+    ring = np.median(np.sqrt(spread2 / cnt) / np.maximum(tb, 1e-300))
+    if ring > o.bend_max_spread:
+        return None
+    splits: list[int] = []
+    _dp_splits(c, 0, nbins - 1, o.bend_tol, o.bend_min_bins, splits)
+    if not splits:
+        return None
+    return b, np.sort(np.array(splits))

@@ -1,81 +1,66 @@
-"""Region merging passes of the decomposition (private helper of decompose.py).
+"""Region merging passes of the decomposition, over the patch graph.
 
 ``merge_patches``: first pass, greedy merging of patches across their
 cheapest boundary (concavity and thickness), with a Felzenszwalb-Huttenlocher
-adaptive stop; it over-segments on purpose.
-``merge_parts``: second pass over whole regions, a logistic score of the
-boundary's shape (neck, concavity, share) decides which pairs humans would
-call one part.
+adaptive stop; it over-segments on purpose. ``merge_parts``: second pass over
+whole regions, a logistic score of the boundary's shape (neck, concavity,
+share) decides which pairs humans would call one part. ``merge_tubes``: third
+pass, joins the runs of one limb cut across (no crease, the thickness goes
+on). Each returns (p,) region of each patch. See docs/decisions/decompose.md.
 """
 
 from __future__ import annotations
 
+import heapq
+
 import numpy as np
 
 from ...options import DecomposeOptions
+from .patches import PatchGraph
 
 
-def merge_patches(pg: dict, thick: np.ndarray, total_area: float, o: DecomposeOptions):
-    """First pass: greedy merging of patches, cheapest boundary first.
-
-    cost(A, B) = mean concavity along the shared boundary
-                 + w_thick * |mean log thickness A - B|,
-    scaled down for regions smaller than ``small_region``. A merge is taken
-    when its cost is below ``merge_cost`` and, Felzenszwalb-Huttenlocher
-    style, below the dearest merge inside either region plus
-    ``adaptive / area share``: a boundary is kept when it is clearly
-    stronger than the variation inside both regions.
-    Returns (p,) region (a representative patch) of each patch.
-
-    Plain Python lists and dicts: about 1500 patches and 1500 merges, where
-    NumPy scalar indexing would cost more than the work.
+class _Greedy:
+    """State of the first pass: per region, its area, area x mean log
+    thickness, neighbours {region: [boundary length, length x concavity]}
+    (one list shared by both ends), version (stale heap entries) and the
+    dearest merge inside it. Plain Python lists and dicts: about 700 patches
+    and 700 merges, where NumPy scalar indexing would cost more than the work.
     """
-    import heapq
 
-    n = len(pg["area"])
-    area = pg["area"].astype(float).tolist()
-    tw = (pg["area"] * np.log(np.maximum(thick, 1e-300))).tolist()
-    nbr = [dict() for _ in range(n)]
-    for a, b, L, k in zip(
-        pg["ea"].tolist(), pg["eb"].tolist(), pg["L"].tolist(), (pg["L"] * pg["kappa"]).tolist()
-    ):
-        e = [L, k]
-        nbr[a][b] = e
-        nbr[b][a] = e
-    parent = list(range(n))
-    ver = [0] * n
-    inner = [0.0] * n
-    small = o.small_region * total_area
-    w_thick, power, stop = o.w_thick, o.small_power, o.merge_cost
-    adapt = o.adaptive * total_area
+    def __init__(self, pg: PatchGraph, thick: np.ndarray, total_area: float, o: DecomposeOptions):
+        n = len(pg.area)
+        self.area = pg.area.astype(float).tolist()
+        self.tw = (pg.area * np.log(np.maximum(thick, 1e-300))).tolist()
+        self.nbr = [dict() for _ in range(n)]
+        for a, b, L, k in zip(
+            pg.ea.tolist(), pg.eb.tolist(), pg.length.tolist(), (pg.length * pg.kappa).tolist()
+        ):
+            e = [L, k]
+            self.nbr[a][b] = e
+            self.nbr[b][a] = e
+        self.parent = list(range(n))
+        self.ver = [0] * n
+        self.inner = [0.0] * n
+        self.small = o.small_region * total_area
+        self.w_thick, self.power = o.w_thick, o.small_power
 
-    def cost(a, b):
-        L, K = nbr[a][b]
+    def cost(self, a: int, b: int) -> float:
+        L, K = self.nbr[a][b]
         c = K / L if L > 0 else 0.0
-        c += w_thick * abs(tw[a] / area[a] - tw[b] / area[b])
-        s = min(area[a], area[b]) / small
+        area, tw = self.area, self.tw
+        c += self.w_thick * abs(tw[a] / area[a] - tw[b] / area[b])
+        s = min(area[a], area[b]) / self.small
         if s < 1:
-            c *= s**power
+            c *= s**self.power
         return c
 
-    heap = [(cost(a, b), a, b, 0, 0) for a in range(n) for b in nbr[a] if a < b]
-    heapq.heapify(heap)
-    pop, push = heapq.heappop, heapq.heappush
-    while heap:
-        c, a, b, va, vb = pop(heap)
-        if ver[a] != va or ver[b] != vb:
-            continue
-        if c > stop:
-            break
-        if adapt > 0 and c > min(inner[a] + adapt / area[a], inner[b] + adapt / area[b]):
-            continue
-        if len(nbr[a]) < len(nbr[b]):
-            a, b = b, a
-        inner[a] = max(inner[a], inner[b], c)
-        # merge b into a
-        parent[b] = a
-        area[a] += area[b]
-        tw[a] += tw[b]
+    def merge(self, a: int, b: int, c: float, heap: list) -> None:
+        """Merge region b into a (a merge of cost c); push a's new pairs."""
+        nbr, ver = self.nbr, self.ver
+        self.inner[a] = max(self.inner[a], self.inner[b], c)
+        self.parent[b] = a
+        self.area[a] += self.area[b]
+        self.tw[a] += self.tw[b]
         na = nbr[a]
         del na[b]
         for s_, e in nbr[b].items():
@@ -97,10 +82,41 @@ def merge_patches(pg: dict, thick: np.ndarray, total_area: float, o: DecomposeOp
         va = ver[a]
         for s_ in na:
             if a < s_:
-                push(heap, (cost(a, s_), a, s_, va, ver[s_]))
+                heapq.heappush(heap, (self.cost(a, s_), a, s_, va, ver[s_]))
             else:
-                push(heap, (cost(s_, a), s_, a, ver[s_], va))
-    root = np.asarray(parent)
+                heapq.heappush(heap, (self.cost(s_, a), s_, a, ver[s_], va))
+
+
+def merge_patches(pg: PatchGraph, thick: np.ndarray, total_area: float, o: DecomposeOptions):
+    """First pass: greedy merging of patches, cheapest boundary first.
+
+    cost(A, B) = mean concavity along the shared boundary
+                 + w_thick * |mean log thickness A - B|,
+    scaled down for regions smaller than ``small_region``. A merge is taken
+    when its cost is below ``merge_cost`` and, Felzenszwalb-Huttenlocher
+    style, below the dearest merge inside either region plus
+    ``adaptive / area share``: a boundary is kept when it is clearly
+    stronger than the variation inside both regions.
+    thick : (p,) thickness per patch. Returns (p,) region (a representative
+    patch) of each patch.
+    """
+    st = _Greedy(pg, thick, total_area, o)
+    nbr, ver, inner, area = st.nbr, st.ver, st.inner, st.area
+    adapt, stop = o.adaptive * total_area, o.merge_cost
+    heap = [(st.cost(a, b), a, b, 0, 0) for a in range(len(nbr)) for b in nbr[a] if a < b]
+    heapq.heapify(heap)
+    while heap:
+        c, a, b, va, vb = heapq.heappop(heap)
+        if ver[a] != va or ver[b] != vb:
+            continue
+        if c > stop:
+            break
+        if adapt > 0 and c > min(inner[a] + adapt / area[a], inner[b] + adapt / area[b]):
+            continue
+        if len(nbr[a]) < len(nbr[b]):
+            a, b = b, a
+        st.merge(a, b, c, heap)
+    root = np.asarray(st.parent)
     while True:
         nxt = root[root]
         if (nxt == root).all():
@@ -108,22 +124,22 @@ def merge_patches(pg: dict, thick: np.ndarray, total_area: float, o: DecomposeOp
         root = nxt
 
 
-def pair_stats(pg: dict, reg: np.ndarray):
+def pair_stats(pg: PatchGraph, reg: np.ndarray):
     """Adjacent region pairs (i < j) with boundary length and concavity sums."""
     R = int(reg.max()) + 1
-    a, b = reg[pg["ea"]], reg[pg["eb"]]
+    a, b = reg[pg.ea], reg[pg.eb]
     x = a != b
-    L = pg["L"][x]
+    L = pg.length[x]
     perim = np.bincount(a[x], weights=L, minlength=R) + np.bincount(b[x], weights=L, minlength=R)
     key = np.minimum(a[x], b[x]) * R + np.maximum(a[x], b[x])
     uk, inv = np.unique(key, return_inverse=True)
     Lp = np.bincount(inv, weights=L)
-    Kp = np.bincount(inv, weights=(pg["L"] * pg["kappa"])[x])
+    Kp = np.bincount(inv, weights=(pg.length * pg.kappa)[x])
     return uk // R, uk % R, Lp, Kp, perim
 
 
 def merge_parts(
-    pg: dict, reg: np.ndarray, o: DecomposeOptions, thick: np.ndarray | None = None
+    pg: PatchGraph, reg: np.ndarray, o: DecomposeOptions, thick: np.ndarray | None = None
 ) -> np.ndarray:
     """Second pass over whole regions: merge a pair while a logistic score
     says the humans would call it one part.
@@ -141,13 +157,13 @@ def merge_parts(
     reg = np.unique(reg, return_inverse=True)[1].ravel()
     b = tuple(o.part_logit) + (0.0,) * (6 - len(o.part_logit))
     b0, b1, b2, b3, b4, b5 = b[:6]
-    total = float(pg["area"].sum())
-    lt = np.log(np.maximum(thick, 1e-300)) * pg["area"] if thick is not None else None
+    total = float(pg.area.sum())
+    lt = np.log(np.maximum(thick, 1e-300)) * pg.area if thick is not None else None
     while True:
         R = int(reg.max()) + 1
         if R == 1:
             return reg
-        area = np.bincount(reg, weights=pg["area"], minlength=R)
+        area = np.bincount(reg, weights=pg.area, minlength=R)
         i, j, L, K, perim = pair_stats(pg, reg)
         if i.size == 0:
             return reg
@@ -168,7 +184,9 @@ def merge_parts(
         reg = np.unique(reg, return_inverse=True)[1].ravel()
 
 
-def merge_tubes(pg: dict, reg: np.ndarray, thick: np.ndarray, o: DecomposeOptions) -> np.ndarray:
+def merge_tubes(
+    pg: PatchGraph, reg: np.ndarray, thick: np.ndarray, o: DecomposeOptions
+) -> np.ndarray:
     """Third pass: join the runs of one limb cut across (a tentacle's tip and
     its base, end to end), which the second pass keeps apart because a cut
     across a tube is a short loop, as a limb's attachment is.
@@ -189,7 +207,7 @@ def merge_tubes(pg: dict, reg: np.ndarray, thick: np.ndarray, o: DecomposeOption
     Returns (p,) region of each patch.
     """
     reg = np.unique(reg, return_inverse=True)[1].ravel()
-    ea, eb, L, area_p = pg["ea"], pg["eb"], pg["L"], pg["area"]
+    ea, eb, L, area_p = pg.ea, pg.eb, pg.length, pg.area
     lt = np.log(np.maximum(thick, 1e-300))
     lim = np.log(o.tube_thick)
     while True:
@@ -209,7 +227,7 @@ def merge_tubes(pg: dict, reg: np.ndarray, thick: np.ndarray, o: DecomposeOption
         uk, inv = np.unique(lo * R + hi, return_inverse=True)
         w = L[x]
         Lp = np.bincount(inv, weights=w)
-        conc = np.bincount(inv, weights=(w * pg["kappa"][x])) / np.maximum(Lp, 1e-300)
+        conc = np.bincount(inv, weights=(w * pg.kappa[x])) / np.maximum(Lp, 1e-300)
         dt = np.abs(np.bincount(inv, weights=w * t_lo) - np.bincount(inv, weights=w * t_hi))
         dt = dt / np.maximum(Lp, 1e-300)
         ok = (conc < o.tube_conc) & (dt < lim)

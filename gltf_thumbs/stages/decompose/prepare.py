@@ -1,0 +1,189 @@
+"""The decomposition's view of a mesh: validated, cleaned face data (``Geo``).
+
+``prepare`` checks the arrays (shape, finiteness, index range, extent), merges
+coincident vertices (one int64 key per quantised position), drops degenerate
+faces, finds the dual edges (face pairs sharing a mesh edge) and the connected
+pieces, makes the winding consistent within each piece (BFS parity, summed by
+pointer doubling) and turns every closed piece's normals outward (signed
+volume). See docs/decisions/decompose.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import breadth_first_order, connected_components
+
+from ...errors import InputError
+from ...types import Mesh
+
+
+@dataclass(frozen=True)
+class Geo:
+    """Cleaned face data shared by the steps (valid faces only; k faces,
+    e dual edges, n merged vertices).
+
+    vertices   : (n, 3) float64 merged vertex positions
+    faces      : (k, 3) int64 faces over ``vertices``
+    keep       : (k,) int64 index of each valid face in the input mesh
+    area       : (k,) float64 face areas
+    normal     : (k, 3) float64 unit normals, outward per closed piece
+    centroid   : (k, 3) float64 face centroids
+    fa, fb     : (e,) int64 dual edges (faces sharing a mesh edge)
+    elen       : (e,) float64 length of the shared mesh edge
+    piece      : (k,) int32 connected piece of each face
+    n_pieces   : number of pieces
+    diag       : bounding-box diagonal of the input vertices
+    total_area : sum of ``area``
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    keep: np.ndarray
+    area: np.ndarray
+    normal: np.ndarray
+    centroid: np.ndarray
+    fa: np.ndarray
+    fb: np.ndarray
+    elen: np.ndarray
+    piece: np.ndarray
+    n_pieces: int
+    diag: float
+    total_area: float
+
+
+def _check(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (n, 3) float64, faces (m, 3) int64), or InputError."""
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    f = np.asarray(mesh.faces)
+    if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
+        raise InputError(mesh.source, "mesh arrays have the wrong shape")
+    if len(f) == 0:
+        raise InputError(mesh.source, "mesh has no faces")
+    if not np.isfinite(v).all():
+        raise InputError(mesh.source, "mesh has non-finite vertex coordinates")
+    f = f.astype(np.int64)
+    if f.min() < 0 or f.max() >= len(v):
+        raise InputError(mesh.source, "face indices out of range")
+    return v, f
+
+
+def prepare(mesh: Mesh) -> Geo:
+    """Validate and clean ``mesh`` (raises InputError with a one-line reason)."""
+    v, f = _check(mesh)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    diag = float(np.linalg.norm(hi - lo))
+    if not diag > 0:
+        raise InputError(mesh.source, "mesh has zero extent")
+    # merge coincident vertices (seams of OBJ/glTF files split them)
+    # (one int64 key per position: np.unique over rows is 5x slower)
+    q = np.round((v - lo) / (diag * 1e-9)).astype(np.int64)
+    key = q[:, 0] * np.int64(0x9E3779B1) ^ q[:, 1] * np.int64(0x85EBCA77) ^ q[:, 2]
+    _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+    inv = inv.ravel()
+    vm = v[first]
+    fm = inv[f]
+    tri = vm[fm]
+    cr = _cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    dbl = np.linalg.norm(cr, axis=1)
+    ok = (
+        (fm[:, 0] != fm[:, 1])
+        & (fm[:, 1] != fm[:, 2])
+        & (fm[:, 0] != fm[:, 2])
+        & (dbl > (diag * 1e-9) ** 2)
+    )
+    if not ok.any():
+        raise InputError(mesh.source, "every face is degenerate (zero area)")
+    faces, area = fm[ok], dbl[ok] / 2
+    normal = cr[ok] / dbl[ok, None]
+    fa, fb, agree, elen = _dual(faces, vm)
+    k = len(faces)
+    adj = coo_matrix((np.ones(len(fa)), (fa, fb)), shape=(k, k))
+    n_pieces, piece = connected_components(adj, directed=False)
+    if not agree.all():
+        normal[_odd_winding(k, fa, fb, agree, piece)] *= -1
+    # orient each closed piece outward (signed volume); flips normals only
+    # (from the normals, which may have been flipped: cross(v1, v2) . v0
+    # equals twice the area times n . v0)
+    vol6 = 2 * area * np.einsum("ij,ij->i", normal, vm[faces[:, 0]])
+    pv = np.bincount(piece, weights=vol6, minlength=n_pieces)
+    normal[pv[piece] < 0] *= -1
+    return Geo(
+        vertices=vm,
+        faces=faces,
+        keep=np.flatnonzero(ok),
+        area=area,
+        normal=normal,
+        centroid=tri[ok].mean(axis=1),
+        fa=fa,
+        fb=fb,
+        elen=elen,
+        piece=piece,
+        n_pieces=int(n_pieces),
+        diag=diag,
+        total_area=float(area.sum()),
+    )
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (n, 3) arrays (np.cross is 3x slower here)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def _dual(faces: np.ndarray, vertices: np.ndarray):
+    """Dual edges between faces sharing a mesh edge: (fa (e,), fb (e,),
+    agree (e,) bool: the two faces wind the same way, elen (e,))."""
+    nv = len(vertices)
+    u, w = faces.ravel(), faces[:, [1, 2, 0]].ravel()  # edge 3f+i: corner i to i+1
+    e = np.stack([np.minimum(u, w), np.maximum(u, w)], axis=1)
+    key = e[:, 0] * nv + e[:, 1]
+    order = np.argsort(key)
+    ks = key[order]
+    same = ks[1:] == ks[:-1]
+    fid = order // 3
+    fa, fb = fid[:-1][same], fid[1:][same]
+    h1, h2 = order[:-1][same], order[1:][same]
+    ev = e[h1]
+    sel = fa != fb
+    ev = ev[sel]
+    # two faces agree on their winding when they run their shared edge in
+    # opposite directions
+    fwd = u < w
+    agree = fwd[h1[sel]] != fwd[h2[sel]]
+    elen = np.linalg.norm(vertices[ev[:, 0]] - vertices[ev[:, 1]], axis=1)
+    return fa[sel], fb[sel], agree, elen
+
+
+def _odd_winding(k, fa, fb, agree, piece) -> np.ndarray:
+    """(k,) bool: faces to flip so the winding is consistent within each
+    piece (files mixing clockwise and counter-clockwise faces): those whose
+    path from their piece's root in a BFS tree crosses an odd number of
+    disagreeing edges. The parity is summed by pointer doubling."""
+    _, roots = np.unique(piece, return_index=True)
+    # one virtual node (index k) joined to a root face of every piece
+    ra = np.r_[fa, np.full(len(roots), k)]
+    rb = np.r_[fb, roots]
+    G = coo_matrix((np.ones(len(ra)), (ra, rb)), shape=(k + 1, k + 1)).tocsr()
+    _, pred = breadth_first_order(G, k, directed=False, return_predecessors=True)
+    pred = pred[:k]
+    pred[pred < 0] = k
+    # disagreement of each face with its BFS parent
+    key = np.minimum(fa, fb) * (k + 1) + np.maximum(fa, fb)
+    order = np.argsort(key)
+    q = np.minimum(np.arange(k), pred) * (k + 1) + np.maximum(np.arange(k), pred)
+    pos = np.clip(np.searchsorted(key[order], q), 0, max(len(key) - 1, 0))
+    par = np.zeros(k + 1, bool)
+    if len(key):
+        hit = key[order][pos] == q
+        par[:k] = hit & ~agree[order][pos]
+    anc = np.r_[pred, k]
+    while (anc[:k] != k).any():
+        par = par ^ np.where(anc == k, False, par[anc])
+        anc = anc[anc]
+    return par[:k]
