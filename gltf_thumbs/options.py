@@ -165,6 +165,23 @@ class GeometryOptions:
 
 
 @dataclass(frozen=True)
+class InstancedOptions:
+    """The instanced glb (gltf/instanced.py; docs/decisions/instanced.md)."""
+
+    # also write OUT.instanced.glb: each d-cylinder one EXT_mesh_gpu_instancing
+    # instance of a unit frustum (three.js, the gallery; not f3d or Blender)
+    enabled: bool = False
+    # the family of unit frustums: narrow-end radius over wide-end radius
+    tapers: tuple[float, ...] = (1.0, 0.75, 0.5, 0.25)
+    # a LOD of n d-cylinders uses at most ceil(n / per_class) of the tapers
+    per_class: int = 12
+    nseg: int = 12  # segments around every unit frustum
+    rotation_bits: int = 16  # normalized short quaternions (8 = byte)
+    # grow the radii so each ring's polygon has its ellipse's area
+    area_rings: bool = True
+
+
+@dataclass(frozen=True)
 class WriteOptions:
     split: bool = False  # also write one glb per LOD
 
@@ -222,6 +239,7 @@ class Options:
     approximate: ApproximateOptions = field(default_factory=ApproximateOptions)
     geometry: GeometryOptions = field(default_factory=GeometryOptions)
     write: WriteOptions = field(default_factory=WriteOptions)
+    instanced: InstancedOptions = field(default_factory=InstancedOptions)
     preset: str = "default"
 
 
@@ -254,7 +272,7 @@ def settings_of(options: Options) -> dict:
     """
     from dataclasses import asdict
 
-    return {
+    out = {
         "preset": options.preset,
         "approximate": {
             k: list(v) if isinstance(v, tuple) else v
@@ -262,6 +280,10 @@ def settings_of(options: Options) -> dict:
         },
         "geometry": asdict(options.geometry),
     }
+    if options.instanced.enabled:  # stored only when on: other files keep their bytes
+        out["instanced"] = {k: list(v) if isinstance(v, tuple) else v
+                            for k, v in asdict(options.instanced).items()}  # fmt: skip
+    return out
 
 
 def apply_settings(options: Options, settings: dict | None) -> Options:
@@ -293,6 +315,7 @@ def apply_settings(options: Options, settings: dict | None) -> Options:
             {**BEFORE, **settings["approximate"]} if "approximate" in settings else None,
         ),
         geometry=merge(options.geometry, settings.get("geometry")),
+        instanced=merge(InstancedOptions(), settings.get("instanced")),
     )
 
 

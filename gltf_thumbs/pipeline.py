@@ -19,6 +19,7 @@ from .stages.decompose.core import decompose
 from .stages.describe import describe
 from .stages.geometry import build_geometry
 from .gltf.glb import glb_bytes, read_glb, write_atomic
+from .gltf.instanced import instanced_files
 from .stages.load import load_mesh
 from .options import DEFAULT_LODS, EXTRAS_KEY, Options, apply_settings, parse_lods, settings_of  # noqa: F401 (parse_lods: API)
 from .types import Decomposition, Geometry, Mesh, PartsDescriptor
@@ -81,7 +82,7 @@ def convert(
     source = source_info(path, mesh)
     data = glb_bytes(descriptor, geometry, source, quantize=options.geometry.quantize,
                      settings=settings_of(options))  # fmt: skip
-    split = _write_outputs(out, data, geometry, source, options)
+    split = _write_outputs(out, data, geometry, source, options, descriptor)
     lap("write")
     timings["total"] = sum(timings.values())
     return Result(
@@ -124,7 +125,7 @@ def regenerate(
     geometry = build_geometry(descriptor, thumbnails, options.geometry)
     data = glb_bytes(descriptor, geometry, contents.source, quantize=options.geometry.quantize,
                      settings=settings_of(options))  # fmt: skip
-    split = _write_outputs(out, data, geometry, contents.source, options)
+    split = _write_outputs(out, data, geometry, contents.source, options, descriptor)
     mesh = Mesh(descriptor.bounds, _empty_faces(), str(path))
     return Result(
         str(path),
@@ -155,7 +156,7 @@ def source_info(path: str | os.PathLike, mesh: Mesh) -> dict:
     }
 
 
-def _write_outputs(out, data, geometry, source, options: Options) -> dict[int, str]:
+def _write_outputs(out, data, geometry, source, options: Options, descriptor) -> dict[int, str]:
     if out is None:
         return {}
     # build every file first, then write: a failure leaves nothing behind
@@ -166,6 +167,9 @@ def _write_outputs(out, data, geometry, source, options: Options) -> dict[int, s
             files[split_path(out, t.budget)] = glb_bytes(
                 None, geometry, source, [t.budget], quantize=options.geometry.quantize
             )
+    if options.instanced.enabled:  # OUT.instanced.glb (and its --split files)
+        files.update(instanced_files(out, descriptor, geometry.thumbnails, source, options,
+                                     settings_of(options), split_path))  # fmt: skip
     written = []
     try:
         for p, d in files.items():

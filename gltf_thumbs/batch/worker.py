@@ -87,7 +87,8 @@ def _file_kind(rel: str) -> str:
         return {"poster.png": "poster", "contact.png": "contact", "compare.png": "compare"}.get(
             name, "animation" if name.startswith("turntable.") else "render"
         )
-    return "split" if ".lod" in name else "glb"
+    kind = "split" if ".lod" in name else "glb"
+    return f"instanced-{kind}" if ".instanced." in name else kind
 
 
 def _collect(tmp: Path, base: str) -> dict[str, bytes]:

@@ -50,13 +50,14 @@ def convert(
     weights: Optional[str] = params.weights(),
     preset: str = params.preset(),
     quantize: bool = params.quantize(),
+    instanced: bool = params.instanced(),
     quiet: bool = params.quiet(),
 ) -> None:
     """Convert source models into glb thumbnails with several LODs."""
     from ..pipeline import convert as run
 
     try:
-        options = params.build_options(lods, split, nseg, weights, preset, quantize)
+        options = params.build_options(lods, split, nseg, weights, preset, quantize, instanced)
         if len(inputs) > 1 or output.is_dir() or str(output).endswith(("/", "\\")):
             outs = [output / (Path(i).stem + ".glb") for i in inputs]
         else:
@@ -129,6 +130,7 @@ def regenerate(
     weights: Optional[str] = params.weights(stored=True),
     preset: Optional[str] = params.preset(stored=True),
     quantize: Optional[bool] = params.quantize(stored=True),
+    instanced: Optional[bool] = params.instanced(stored=True),
 ) -> None:
     """New LODs from the parts descriptor stored in a glb, without the source model.
 
@@ -141,7 +143,7 @@ def regenerate(
         budgets = params.parse_budgets(lods)
         params.override(Options(), split, nseg, weights, preset, quantize)  # check the flags first
         result = run(input, output, lods=budgets,
-                     overrides=lambda o: params.override(o, split, nseg, weights, preset, quantize))  # fmt: skip
+                     overrides=lambda o: params.override(o, split, nseg, weights, preset, quantize, instanced))  # fmt: skip
     except InputError as exc:
         fail(exc)
     counts = ", ".join(f"lod{t.budget}: {len(t.cylinders)}" for t in result.geometry.thumbnails)
@@ -174,12 +176,17 @@ def inspect(
         typer.echo(
             f"  no parts descriptor (a --split file: geometry and its LOD's descriptor only); default scene: {info['default_scene']}"
         )
+    if info.get("instanced"):
+        typer.echo(
+            "  instanced (EXT_mesh_gpu_instancing): one instance of a unit frustum per d-cylinder"
+        )
     for lod in info["lods"]:
         n_dropped = len(lod["parts_dropped"])
         dropped = f", dropped {n_dropped} part{'s' * (n_dropped != 1)}" if n_dropped else ""
         typer.echo(
             f"  {lod['name']}: {lod['cylinders']} d-cylinders, {len(lod['parts_kept'])} parts{dropped}, "
-            f"{lod['vertices']} vertices, {lod['triangles']} triangles, {lod['geometry_bytes']} geometry bytes, "
+            + (f"{lod['instances']} instances, " if lod.get("instances") else "")
+            + f"{lod['vertices']} vertices, {lod['triangles']} triangles, {lod['geometry_bytes']} geometry bytes, "
             f"error {lod['error']:.4g}"
         )
 

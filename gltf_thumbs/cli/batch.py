@@ -23,9 +23,10 @@ from . import params
 
 
 def build_options(lods: str, split: bool, nseg: int | None, weights: str | None,
-                  preset: str | None = None, quantize: bool | None = None):  # fmt: skip
+                  preset: str | None = None, quantize: bool | None = None,
+                  instanced: bool | None = None):  # fmt: skip
     """The same options as ``convert``'s flags (``params.build_options``)."""
-    return params.build_options(lods, split, nseg, weights, preset, quantize)
+    return params.build_options(lods, split, nseg, weights, preset, quantize, instanced)
 
 
 def _mb(n: int) -> str:
@@ -125,6 +126,7 @@ def batch_command(
     nseg: Optional[int] = params.nseg(),
     preset: str = params.preset(),
     quantize: bool = params.quantize(),
+    instanced: bool = params.instanced(),
     weights: Optional[str] = params.weights(),
     timeout: float = params.timeout(),
     memory: str = params.memory(),
@@ -140,7 +142,7 @@ def batch_command(
     """Convert a whole library in parallel, incrementally, with an SQLite index."""
     from ..batch.coordinator import run_batch
 
-    flags = (lods, split, nseg, weights, preset, quantize)
+    flags = (lods, split, nseg, weights, preset, quantize, instanced)
     run = partial(run_batch, src, output, render=render, force=force, retry_failed=retry_failed,
                   rehash=rehash)  # fmt: skip
     _execute(run, flags, workers, scheduler, timeout, memory, quiet, output, "convert")
@@ -157,6 +159,7 @@ def relod_command(
     nseg: Optional[int] = params.nseg(),
     preset: str = params.preset(),
     quantize: bool = params.quantize(),
+    instanced: bool = params.instanced(),
     weights: Optional[str] = params.weights(),
     render: Optional[bool] = typer.Option(
         None, "--render/--no-render", help="Render again (default: as the batch did)."
@@ -168,7 +171,7 @@ def relod_command(
     """New LODs for a whole converted library from its stored parts descriptors (no sources)."""
     from ..batch.coordinator import run_relod
 
-    flags = (lods, split, nseg, weights, preset, quantize)
+    flags = (lods, split, nseg, weights, preset, quantize, instanced)
     run = partial(run_relod, library, render=render)
     _execute(run, flags, workers, scheduler, timeout, memory, quiet, library, "relod")
 

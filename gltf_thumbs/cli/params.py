@@ -23,6 +23,7 @@ from ..options import (
     ApproximateOptions,
     BatchOptions,
     GeometryOptions,
+    InstancedOptions,
     Options,
     WriteOptions,
     parse_lods,
@@ -87,6 +88,16 @@ def quantize(stored: bool = False):
         None if stored else GeometryOptions.quantize,
         "--quantize/--no-quantize",
         help="KHR_mesh_quantization: int16 positions, int8 normals (half the vertex bytes)"
+        + (f"; {_STORED}." if stored else "."),
+    )
+
+
+def instanced(stored: bool = False):
+    return typer.Option(
+        None if stored else InstancedOptions.enabled,
+        "--instanced/--no-instanced" if stored else "--instanced",
+        help="Also write OUT.instanced.glb (and its --split files): each d-cylinder one "
+        "EXT_mesh_gpu_instancing instance, for three.js and the gallery"
         + (f"; {_STORED}." if stored else "."),
     )
 
@@ -171,7 +182,7 @@ def check_limits(timeout: float, workers: int) -> None:
 
 def override(
     options: Options, split: bool, nseg: int | None, weights: str | None, preset: str | None,
-    quantize: bool | None,
+    quantize: bool | None, instanced: bool | None = None,
 ) -> Options:  # fmt: skip
     """``options`` with the flags that were given (None: keep)."""
     if nseg is not None and not NSEG_RANGE[0] <= nseg <= NSEG_RANGE[1]:
@@ -188,13 +199,18 @@ def override(
         geom = dataclasses.replace(geom, nseg=nseg)  # below min_nseg, nseg wins
     if quantize is not None:
         geom = dataclasses.replace(geom, quantize=quantize)
+    if instanced is not None:
+        options = dataclasses.replace(
+            options, instanced=dataclasses.replace(options.instanced, enabled=instanced)
+        )
     return dataclasses.replace(
         options, approximate=approx, geometry=geom, write=WriteOptions(split=split)
     )
 
 
 def build_options(lods: str, split: bool, nseg: int | None, weights: str | None,
-                  preset: str | None = None, quantize: bool | None = None) -> Options:  # fmt: skip
+                  preset: str | None = None, quantize: bool | None = None,
+                  instanced: bool | None = None) -> Options:  # fmt: skip
     """``Options`` of ``convert``'s (and ``batch``'s) flags."""
     options = Options(lods=parse_budgets(lods))
-    return override(options, split, nseg, weights, preset or Options.preset, quantize)
+    return override(options, split, nseg, weights, preset or Options.preset, quantize, instanced)

@@ -174,6 +174,7 @@ import numpy as np
 from .. import __version__
 from ..errors import InputError
 from ..gltf.glb import read_glb, write_atomic
+from ..gltf.instanced import instanced_path
 from ..gltf.summary import summary
 from ..options import GalleryOptions, RenderOptions
 
@@ -188,6 +189,7 @@ ASSETS = (
     "vendor/LICENSE.three.txt",
 )
 SPLIT = re.compile(r"\.lod\d+\.glb$", re.IGNORECASE)
+INSTANCED = re.compile(r"\.instanced(\.lod\d+)?\.glb$", re.IGNORECASE)
 RENDER_AZIMUTH, RENDER_FRAMES = RenderOptions.azimuth, RenderOptions.frames
 
 
@@ -238,7 +240,8 @@ def _from_index(folder: Path, skipped: list) -> list[_Entry]:
 
 def _from_folder(folder: Path) -> list[_Entry]:
     glbs = sorted(p for p in folder.rglob("*") if p.suffix.lower() == ".glb" and p.is_file())
-    return [_Entry(p, p.name) for p in glbs if not SPLIT.search(p.name)]
+    return [_Entry(p, p.name) for p in glbs
+            if not SPLIT.search(p.name) and not INSTANCED.search(p.name)]  # fmt: skip
 
 
 def _render_dirs(glb: Path) -> list[Path]:
@@ -462,7 +465,9 @@ def build_gallery(folder: str | os.PathLike, out_html: str | os.PathLike,
         src = entry.source_path or str(entry.glb.parent / info["source"].get("name", ""))
         src_file = Path(src) if src and Path(src).is_file() else None
         data = files / "models" / f"{mid}.js"
-        b64 = base64.b64encode(entry.glb.read_bytes()).decode("ascii")
+        drawn = instanced_path(entry.glb)  # the page draws NAME.instanced.glb when present
+        drawn = drawn if drawn.is_file() else entry.glb
+        b64 = base64.b64encode(drawn.read_bytes()).decode("ascii")
         write_atomic(data, f'GTGallery.data("{mid}","{b64}");\n'.encode("ascii"))
         models.append({
             "id": mid,

@@ -5,7 +5,9 @@ inspect``). Vertices of a LOD are the ones its strips use (every LOD of
 our files indexes one shared vertex accessor); geometry bytes count those
 vertices' attribute bytes and the index data the scene draws, so vertices
 shared with other LODs count in each of them.
-Triangles are the drawn ones (the degenerate joins of a strip do not count).
+Triangles are the drawn ones (the degenerate joins of a strip do not count;
+an instanced node's mesh counts once per instance, and the bytes of its
+instance attributes count as geometry; ``instances`` is 0 in baked files).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 from ..options import EXTRAS_KEY
 from .container import COMPONENT_DTYPE, TYPE_WIDTH, triangles
 from .glb import GlbContents, read_glb
+from .instanced import EXTENSION as INSTANCING
 
 
 def summary(path: str | os.PathLike) -> dict:
@@ -48,6 +51,7 @@ def summary(path: str | os.PathLike) -> dict:
         "parts": len(desc.parts) if desc else 0,
         "slices": sum(p.n_slices for p in desc.parts) if desc else 0,
         "default_scene": gltf["scenes"][default].get("name") if default is not None else None,
+        "instanced": INSTANCING in gltf.get("extensionsUsed", []),
         "lods": lods,
     }
 
@@ -57,10 +61,14 @@ def _scene_geometry(contents: GlbContents, scene: dict) -> dict:
     gltf = contents.gltf
     n_triangles = nbytes = 0
     used: dict[tuple, set] = {}  # vertex attributes -> the indices drawn from them
+    instances = 0  # EXT_mesh_gpu_instancing: each draws its node's mesh once
     for node_index in _scene_nodes(gltf, scene):
         node = gltf["nodes"][node_index]
         if "mesh" not in node:
             continue
+        copies, inst_bytes = _instancing(gltf, node)
+        instances += copies if inst_bytes else 0
+        nbytes += inst_bytes
         for prim in gltf["meshes"][node["mesh"]]["primitives"]:
             idx = gltf["accessors"][prim["indices"]]
             indices = contents.accessor(prim["indices"])
@@ -68,7 +76,7 @@ def _scene_geometry(contents: GlbContents, scene: dict) -> dict:
                 np.unique(indices).tolist()
             )
             nbytes += _accessor_bytes(idx)
-            n_triangles += len(triangles(indices, prim.get("mode", 4)))
+            n_triangles += copies * len(triangles(indices, prim.get("mode", 4)))
     for attrs, v in used.items():
         nbytes += len(v) * sum(
             _accessor_bytes(gltf["accessors"][a]) // gltf["accessors"][a]["count"] for _, a in attrs
@@ -77,7 +85,18 @@ def _scene_geometry(contents: GlbContents, scene: dict) -> dict:
         "vertices": sum(len(v) for v in used.values()),
         "triangles": n_triangles,
         "geometry_bytes": nbytes,
+        "instances": instances,
     }
+
+
+def _instancing(gltf: dict, node: dict) -> tuple[int, int]:
+    """(copies drawn, bytes of the instance attributes) of a node: (1, 0) without
+    EXT_mesh_gpu_instancing."""
+    attrs = ((node.get("extensions") or {}).get(INSTANCING) or {}).get("attributes") or {}
+    if not attrs:
+        return 1, 0
+    accs = [gltf["accessors"][a] for a in attrs.values()]
+    return accs[0]["count"], sum(_accessor_bytes(a) for a in accs)
 
 
 def _scene_version(gltf: dict) -> str | None:

@@ -28,6 +28,7 @@ import numpy as np
 from ..errors import InputError
 from ..gltf.container import Accessors, read_gltf, triangles
 from ..options import EXTRAS_KEY
+from .instances import expand, instance_transforms
 
 SOURCE_COLOR = (0.72, 0.70, 0.66, 1.0)  # clay, linear RGBA
 
@@ -203,13 +204,20 @@ def _collect(gltf: dict, reader: Accessors, index: int, parent: np.ndarray, out:
         raise InputError(reader.path, f"scene refers to a missing node {index}") from None
     world = parent @ _node_matrix(node)
     if node.get("mesh") is not None:
+        try:
+            inst = instance_transforms(node, reader.read)
+        except ValueError as exc:
+            raise InputError(reader.path, f"node {index}: {exc}") from None
+        worlds = [world] if inst is None else [world @ m for m in inst[0]]
         mesh = gltf["meshes"][node["mesh"]]
         prims = mesh.get("primitives") or []
         for k, prim in enumerate(prims):
             if prim.get("mode", 4) not in (4, 5, 6) or "POSITION" not in prim.get("attributes", {}):
                 continue  # lines and points are not drawn
             name = node.get("name") or mesh.get("name") or f"node{index}"
-            out.append(_part(gltf, reader, name if len(prims) == 1 else f"{name}#{k}", prim, world))
+            name = name if len(prims) == 1 else f"{name}#{k}"
+            drawn = [_part(gltf, reader, name, prim, w) for w in worlds]
+            out.extend(drawn if inst is None else expand(drawn, inst[1]))
     for child in node.get("children") or []:
         _collect(gltf, reader, child, world, out, depth + 1)
 

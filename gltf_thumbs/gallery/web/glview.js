@@ -16,7 +16,9 @@
  *   list per LOD with world-space positions, normals (inverse-transpose of
  *   the node matrix) and the part's baseColorFactor per vertex (one draw
  *   call per model, like view.js' mergeLod). Degenerate strip triangles are
- *   dropped. No textures, no skins, no morph targets: our glbs have none.
+ *   dropped. EXT_mesh_gpu_instancing (our instanced glbs) is expanded on
+ *   load: each instance is its node's mesh under T * R * S, tinted by its
+ *   _COLOR_0. No textures, no skins, no morph targets: our glbs have none.
  * - shading (FRAGMENT): three.js r187 MeshStandardMaterial as view.js sets
  *   it up (roughness 0.75, metalness 0, double sided, vertex colours, one
  *   ambient and two directional lights, no environment map, NoToneMapping,
@@ -134,14 +136,18 @@
       const items = [];
       const walk = (ni, parent) => {
         const node = J.nodes[ni], m = mul(parent, localMatrix(node));
-        if (node.mesh !== undefined) for (const p of J.meshes[node.mesh].primitives) items.push([p, m]);
+        if (node.mesh !== undefined) {
+          for (const [im, tint] of instances(node, attr)) {
+            for (const p of J.meshes[node.mesh].primitives) items.push([p, im ? mul(m, im) : m, tint]);
+          }
+        }
         for (const c of node.children || []) walk(c, m);
       };
       const I = Float64Array.of(1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1);
       for (const ni of scene.nodes || []) walk(ni, I);
       const chunks = [];
       let nv = 0, nt = 0;
-      for (const [p, m] of items) {
+      for (const [p, m, tint] of items) {
         const mode = p.mode === undefined ? 4 : p.mode;
         if ((mode !== 4 && mode !== 5 && mode !== 6) || p.attributes.POSITION === undefined) continue;
         const P = attr(p.attributes.POSITION), count = P.length / 3;
@@ -149,7 +155,8 @@
         const ix = p.indices !== undefined ? attr(p.indices, true) : null;
         const tris = triangles(ix, ix ? ix.length : count, mode);
         const mat = J.materials && p.material !== undefined ? J.materials[p.material] : null;
-        const f = (mat && mat.pbrMetallicRoughness && mat.pbrMetallicRoughness.baseColorFactor) || [1, 1, 1, 1];
+        const f0 = (mat && mat.pbrMetallicRoughness && mat.pbrMetallicRoughness.baseColorFactor) || [1, 1, 1, 1];
+        const f = tint ? f0.map((v, k) => (k < 3 ? v * tint[k] : v)) : f0;
         // a part's vertices: only those its indices use (a shared LOD accessor holds every part's)
         chunks.push({ P, N, tris, m, color: f, count });
         nt += tris.length / 3;
@@ -182,6 +189,28 @@
       const ext = (scene.extras || {}).gltf_thumbs || {};
       return { name: scene.name || "scene" + si, budget: ext.budget, positions, normals, colors, indices, parts: chunks.length };
     });
+  }
+
+  /** EXT_mesh_gpu_instancing: [instance matrix, RGB tint] per instance of the node
+   *  (T * R * S, under the node's own matrix; _COLOR_0 tints the material as three.js'
+   *  instanceColor does), or one [null, null] for a node without instances. */
+  function instances(node, attr) {
+    const ext = node.extensions && node.extensions.EXT_mesh_gpu_instancing;
+    if (!ext || !ext.attributes) return [[null, null]];
+    const A = ext.attributes, get = (k) => (A[k] !== undefined ? attr(A[k]) : null);
+    const T = get("TRANSLATION"), R = get("ROTATION"), S = get("SCALE"), C = get("_COLOR_0");
+    const n = (T && T.length / 3) || (R && R.length / 4) || (S && S.length / 3) || 0;
+    const cw = C && n ? C.length / n : 3, out = [];
+    for (let i = 0; i < n; i++) {
+      let q = R ? Array.from(R.subarray(i * 4, i * 4 + 4)) : [0, 0, 0, 1];
+      const l = Math.hypot(...q) || 1;
+      q = q.map((v) => v / l);
+      out.push([localMatrix({
+        translation: T ? Array.from(T.subarray(i * 3, i * 3 + 3)) : undefined, rotation: q,
+        scale: S ? Array.from(S.subarray(i * 3, i * 3 + 3)) : undefined,
+      }), C ? Array.from(C.subarray(i * cw, i * cw + 3)) : null]);
+    }
+    return out;
   }
 
   /** Triangle list (vertex numbers) of a primitive; strips in three.js' order, degenerates dropped. */

@@ -158,8 +158,22 @@
   /** One mesh of a LOD scene: world-space positions and normals, part colours per vertex. */
   function mergeLod(root, material) {
     root.updateMatrixWorld(true);
+    const meshes = [];
+    root.traverse((m) => { if (m.isMesh && m.geometry.attributes.position) meshes.push(m); });
+    // an InstancedMesh (EXT_mesh_gpu_instancing) is one part per instance: its mesh under
+    // matrixWorld x instanceMatrix, tinted by instanceColor (as three.js draws it)
     const parts = [];
-    root.traverse((m) => { if (m.isMesh && m.geometry.attributes.position) parts.push(m); });
+    for (const m of meshes) {
+      if (!m.isInstancedMesh) { parts.push({ geometry: m.geometry, matrixWorld: m.matrixWorld, color: m.material.color }); continue; }
+      for (let k = 0; k < m.count; k++) {
+        const w = new T.Matrix4(), c = m.material.color.clone();
+        m.getMatrixAt(k, w);
+        w.premultiply(m.matrixWorld);
+        const ic = m.instanceColor; // getX/Y/Z undo the normalization of uint8 colours
+        if (ic) c.multiply(new T.Color(ic.getX(k), ic.getY(k), ic.getZ(k)));
+        parts.push({ geometry: m.geometry, matrixWorld: w, color: c });
+      }
+    }
     let nv = 0, ni = 0;
     for (const m of parts) {
       nv += m.geometry.attributes.position.count;
@@ -172,7 +186,7 @@
     for (const m of parts) {
       const g = m.geometry, P = g.attributes.position, N = g.attributes.normal;
       nm.getNormalMatrix(m.matrixWorld);
-      const c = m.material.color;
+      const c = m.color;
       for (let i = 0; i < P.count; i++) {
         p.fromBufferAttribute(P, i).applyMatrix4(m.matrixWorld);
         pos[3 * (v0 + i)] = p.x; pos[3 * (v0 + i) + 1] = p.y; pos[3 * (v0 + i) + 2] = p.z;

@@ -1,0 +1,303 @@
+"""The instanced glb: every d-cylinder one instance of a unit frustum.
+
+Public: ``fit_instances(descriptor, thumbnail, options) -> Instances``,
+``instanced_glb_bytes(descriptor, thumbnails, source, ...)``,
+``instanced_files(out, ...)`` (``OUT.instanced.glb`` and its ``--split``
+files), ``instanced_path(out)``, ``unit_frustum(taper, nseg)``.
+
+Each d-cylinder becomes an independent elliptic frustum fitted by least
+squares to the slices it covers: its centre line is the line fitted to the
+slices' centres, its radii ``(a, b) * f(u)`` with the profile
+``f(u) = 1 + (taper - 1) u`` (u from the wide end to the narrow one), the
+taper taken from a small family (``InstancedOptions.tapers``) and the
+direction, both chosen by the least residual. A LOD is then one node per
+taper class drawing a unit frustum (radius 1 at x = -1, radius ``taper`` at
+x = +1, ``nseg`` segments, caps from its end rings) with
+``EXT_mesh_gpu_instancing``: per-instance TRANSLATION and SCALE (float, the
+only type the extension allows), ROTATION (normalized short or byte) and the
+part colour as ``_COLOR_0`` (normalized unsigned byte RGB, linear; three.js
+reads it into ``InstancedMesh.instanceColor``) over one white material. Unit
+frustums are stored with ``KHR_mesh_quantization`` (normalized byte
+positions and normals) and shared by every LOD. The descriptors are stored
+as in the baked glb. Measurements and rejected variants:
+docs/decisions/instanced.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..options import EXTRAS_KEY, InstancedOptions
+from ..stages.geometry import _strip as tube_strip
+from ..types import PartsDescriptor, Thumbnail
+from .codec import Blob, encode_parts, encode_thumbnail
+from .container import pack_glb
+from .glb import part_colour
+
+EXTENSION = "EXT_mesh_gpu_instancing"
+ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
+BYTE, UBYTE, SHORT, FLOAT = 5120, 5121, 5122, 5126
+
+
+@dataclass(frozen=True)
+class Instances:
+    """The frustums of one LOD, in the source frame and units.
+
+    part        : (n,) int, the part each d-cylinder belongs to
+    taper_class : (n,) int, index into ``InstancedOptions.tapers``
+    translation : (n, 3) float64, centre of the frustum's axis
+    rotation    : (n, 4) float64, unit quaternion (x, y, z, w), w >= 0
+    scale       : (n, 3) float64, half length along the axis, radii a, b
+    """
+
+    budget: int
+    part: np.ndarray
+    taper_class: np.ndarray
+    translation: np.ndarray
+    rotation: np.ndarray
+    scale: np.ndarray
+
+
+def fit_instances(
+    descriptor: PartsDescriptor, thumbnail: Thumbnail, options: InstancedOptions, nseg: int
+) -> Instances:
+    """One fitted frustum per d-cylinder of ``thumbnail`` (see the module header).
+
+    A LOD of n d-cylinders uses at most ceil(n / ``per_class``) taper classes
+    (each class costs a node, its accessors and a unit mesh): the subset,
+    grown greedily, with the least total residual.
+    """
+    tapers = np.asarray(options.tapers, np.float64)
+    grow = np.sqrt((2 * np.pi / nseg) / np.sin(2 * np.pi / nseg)) if options.area_rings else 1.0
+    fits, geo = [], []
+    for c in thumbnail.cylinders:
+        part = descriptor.parts[c.part]
+        sl = slice(c.first, c.last + 1)
+        xa, xb = part.x0 + c.first * part.dx, part.x0 + (c.last + 1) * part.dx
+        u = (part.slice_x()[sl] - xa) / (xb - xa)
+        centres = part.centers[sl]
+        slope, icpt = np.polyfit(u, centres, 1) if len(u) > 1 else (np.zeros(2), centres[0])
+        fits.append(_fit_profiles(u, part.radii[sl] * grow, tapers))
+        geo.append((part, xa, xb, slope, icpt))
+    classes = _choose_classes(np.array([[f[0] for f in fc] for fc in fits]).reshape(len(fits), -1),
+                              -(-len(fits) // max(options.per_class, 1)))  # fmt: skip
+    rows = []
+    for c, fc, (part, xa, xb, slope, icpt) in zip(thumbnail.cylinders, fits, geo):
+        k = min(classes, key=lambda j: fc[j][0])
+        _, wide_first, ab = fc[k]
+        mid = icpt + 0.5 * slope
+        # the axis follows the centre line only where the frustum is longer than
+        # wide: TRS cannot shear, and a short wide one tilted (a table top's end)
+        # swings its rim far out
+        tilt = slope if xb - xa >= 2 * max(ab) else np.zeros(2)
+        axis = np.array([xb - xa, tilt[0], tilt[1]])  # PCA frame, from xa to xb
+        e0 = axis / np.linalg.norm(axis) * (1 if wide_first else -1)
+        e1 = np.array([0.0, 1.0, 0.0]) - e0[1] * e0
+        e1 /= np.linalg.norm(e1)
+        frame = part.rotation @ np.stack([e0, e1, np.cross(e0, e1)], axis=1)
+        centre = part.rotation @ np.array([(xa + xb) / 2, mid[0], mid[1]]) + part.translation
+        half = 0.5 * np.linalg.norm(axis)
+        rows.append((c.part, k, centre, _quaternion(frame), (half, ab[0], ab[1])))
+    part, cls, t, q, s = zip(*rows)  # a thumbnail has at least one d-cylinder
+    return Instances(thumbnail.budget, np.array(part), np.array(cls), np.array(t), np.array(q),
+                     np.array(s, np.float64))  # fmt: skip
+
+
+def _fit_profiles(u: np.ndarray, radii: np.ndarray, tapers: np.ndarray) -> list:
+    """Per taper: (residual, wide end first, (a, b)) of the least-squares a f(u), b f(u)."""
+    out = []
+    for taper in tapers:
+        best = None
+        for wide_first in (True, False) if taper != 1 else (True,):
+            f = 1 + (taper - 1) * (u if wide_first else 1 - u)
+            ab = np.maximum(f @ radii / (f @ f), 1e-12)
+            res = float(((radii - f[:, None] * ab) ** 2).sum())
+            if best is None or res < best[0] - 1e-15:
+                best = (res, wide_first, ab)
+        out.append(best)
+    return out
+
+
+def _choose_classes(residual: np.ndarray, most: int) -> list[int]:
+    """Up to ``most`` columns of ``residual`` (cylinders x classes), grown greedily
+    by the least sum over cylinders of their best chosen column."""
+    chosen: list[int] = []
+    for _ in range(min(most, residual.shape[1])):
+        cost = [residual[:, chosen + [k]].min(axis=1).sum() if k not in chosen else np.inf
+                for k in range(residual.shape[1])]  # fmt: skip
+        chosen.append(int(np.argmin(cost)))
+    return sorted(chosen)
+
+
+def _quaternion(m: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w), w >= 0, of the rotation matrix ``m``."""
+    w = np.sqrt(max(0.0, 1 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
+    x = np.sqrt(max(0.0, 1 + m[0, 0] - m[1, 1] - m[2, 2])) / 2
+    y = np.sqrt(max(0.0, 1 - m[0, 0] + m[1, 1] - m[2, 2])) / 2
+    z = np.sqrt(max(0.0, 1 - m[0, 0] - m[1, 1] + m[2, 2])) / 2
+    x = np.copysign(x, m[2, 1] - m[1, 2])
+    y = np.copysign(y, m[0, 2] - m[2, 0])
+    z = np.copysign(z, m[1, 0] - m[0, 1])
+    q = np.array([x, y, z, w])
+    return q / np.linalg.norm(q)
+
+
+def unit_frustum(taper: float, nseg: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(positions (2 nseg, 3), normals (2 nseg, 3), strip) of the unit frustum of ``taper``.
+
+    Ring 0 at x = -1 with radius 1, ring 1 at x = +1 with radius ``taper``;
+    normals those of the frustum's side (the caps reuse the end rings).
+    """
+    theta = 2 * np.pi * np.arange(nseg) / nseg
+    cos, sin = np.cos(theta), np.sin(theta)
+    pos = np.concatenate([np.stack([-np.ones(nseg), cos, sin], 1),
+                          np.stack([np.ones(nseg), taper * cos, taper * sin], 1)])  # fmt: skip
+    ring = np.stack([np.full(nseg, (1 - taper) / 2), cos, sin], 1)
+    nrm = np.concatenate([ring, ring]) / np.linalg.norm(ring, axis=1).max()
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    return pos, nrm, tube_strip([(0, 1)], 2, nseg)
+
+
+def instanced_glb_bytes(
+    descriptor: PartsDescriptor,
+    thumbnails,
+    source: dict,
+    options: InstancedOptions,
+    budgets: list[int] | None = None,
+    settings: dict | None = None,
+    store_descriptor: bool = True,
+) -> bytes:
+    """The instanced glb of ``thumbnails`` (all, or ``budgets``) and the descriptors.
+
+    ``store_descriptor`` False leaves the parts descriptor out (the
+    ``--split`` files); it is still needed to fit the frustums.
+    """
+    thumbs = sorted((t for t in thumbnails if budgets is None or t.budget in budgets),
+                    key=lambda t: t.budget)  # fmt: skip
+    lods = [fit_instances(descriptor, t, options, options.nseg) for t in thumbs]
+    blob = Blob()
+    gltf: dict = {
+        "asset": {"version": "2.0", "generator": f"gltf-thumbs {__version__}"},
+        "extensionsUsed": ["KHR_mesh_quantization", EXTENSION],
+        # the extension has no fallback: the spec says files SHOULD require it
+        "extensionsRequired": ["KHR_mesh_quantization", EXTENSION],
+        "scenes": [],
+        "nodes": [],
+        "meshes": [],
+        "materials": [{"pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 0.7}}],
+        "accessors": [],
+        "bufferViews": blob.views,
+        "buffers": [],
+    }
+    if store_descriptor:
+        gltf["extras"] = {EXTRAS_KEY: encode_parts(descriptor, blob, source, settings)}
+    used = sorted({int(k) for lod in lods for k in lod.taper_class})
+    mesh_of = _unit_meshes(gltf, blob, [options.tapers[k] for k in used], options.nseg)
+    mesh_of = dict(zip(used, mesh_of))
+    chunks: list[bytes] = []  # the instance bufferView, filled below
+    view = len(blob.views)
+    blob.views.append({"buffer": 0, "byteOffset": 0, "byteLength": 0})
+    for t, lod in zip(thumbs, lods):
+        roots = []  # one node per taper class, straight in the scene
+        for k in used:
+            sel = lod.taper_class == k
+            if not sel.any():
+                continue
+            attributes = _instance_accessors(gltf, chunks, view, lod, sel, options)
+            roots.append(len(gltf["nodes"]))
+            gltf["nodes"].append(
+                {"mesh": mesh_of[k], "extensions": {EXTENSION: {"attributes": attributes}}}
+            )
+        gltf["scenes"].append(
+            {"name": t.name, "nodes": roots, "extras": {EXTRAS_KEY: encode_thumbnail(t, blob)}}
+        )
+    # the instance data goes last; its bufferView was reserved above
+    while len(blob.data) % 4:
+        blob.data.append(0)
+    raw = b"".join(chunks)
+    blob.views[view].update(byteOffset=len(blob.data), byteLength=len(raw))
+    blob.data.extend(raw)
+    gltf["scene"] = len(gltf["scenes"]) - 1  # the finest LOD
+    data = blob.padded()
+    gltf["buffers"].append({"byteLength": len(data)})
+    return pack_glb(gltf, data)
+
+
+def _unit_meshes(gltf: dict, blob: Blob, tapers: list[float], nseg: int) -> list[int]:
+    """One mesh per taper: the unit frustums share one quantized vertex accessor pair."""
+    rows, strips = [], []
+    for i, taper in enumerate(tapers):
+        pos, nrm, strip = unit_frustum(taper, nseg)
+        row = np.zeros((len(pos), 8), np.int8)  # byte x, y, z, pad, normal x, y, z, pad
+        row[:, 0:3] = np.clip(np.round(pos * 127), -127, 127)
+        row[:, 4:7] = np.clip(np.round(nrm * 127), -127, 127)
+        rows.append(row)
+        strips.append(strip + i * len(pos))
+    rows = np.concatenate(rows)
+    vertex_view = blob.add(rows, ARRAY_BUFFER)
+    blob.views[vertex_view]["byteStride"] = 8
+    acc = gltf["accessors"]
+    q = rows[:, 0:3].astype(int)
+    acc.append({"bufferView": vertex_view, "componentType": BYTE, "normalized": True,
+                "count": len(rows), "type": "VEC3", "min": q.min(0).tolist(), "max": q.max(0).tolist()})  # fmt: skip
+    acc.append({"bufferView": vertex_view, "byteOffset": 4, "componentType": BYTE,
+                "normalized": True, "count": len(rows), "type": "VEC3"})  # fmt: skip
+    index_view = blob.add(np.concatenate(strips).astype(np.uint8), ELEMENT_ARRAY_BUFFER)
+    meshes, offset = [], 0
+    for strip in strips:
+        acc.append({"bufferView": index_view, "byteOffset": offset, "componentType": UBYTE,
+                    "count": len(strip), "type": "SCALAR"})  # fmt: skip
+        offset += len(strip)
+        prim = {"attributes": {"POSITION": 0, "NORMAL": 1}, "indices": len(acc) - 1,
+                "material": 0, "mode": 5}  # fmt: skip
+        gltf["meshes"].append({"primitives": [prim]})
+        meshes.append(len(gltf["meshes"]) - 1)
+    return meshes
+
+
+def _instance_accessors(gltf, chunks, view, lod: Instances, sel, options) -> dict:
+    """Accessors of the instances ``sel`` of ``lod``, their bytes appended to ``chunks``."""
+    bits = options.rotation_bits
+    rot_type, rot_dtype, rot_max = (SHORT, "<i2", 32767) if bits == 16 else (BYTE, "i1", 127)
+    colours = np.array([part_colour(int(p)) for p in lod.part[sel]])
+    columns = {
+        "TRANSLATION": (lod.translation[sel].astype("<f4"), FLOAT, "VEC3", {}),
+        "ROTATION": (np.round(lod.rotation[sel] * rot_max).astype(rot_dtype), rot_type, "VEC4",
+                     {"normalized": True}),
+        "SCALE": (lod.scale[sel].astype("<f4"), FLOAT, "VEC3", {}),
+        "_COLOR_0": (np.round(colours * 255).astype(np.uint8), UBYTE, "VEC3", {"normalized": True}),
+    }  # fmt: skip
+    out = {}
+    for name, (array, ctype, kind, extra) in columns.items():
+        offset = sum(len(c) for c in chunks)
+        pad = -offset % 4
+        chunks.append(b"\x00" * pad + array.tobytes())
+        acc = {"bufferView": view, "byteOffset": offset + pad, "componentType": ctype, **extra,
+               "count": int(sel.sum()), "type": kind}  # fmt: skip
+        gltf["accessors"].append(acc)
+        out[name] = len(gltf["accessors"]) - 1
+    return out
+
+
+def instanced_path(out) -> Path:
+    """``out.glb`` -> ``out.instanced.glb``."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}.instanced{out.suffix or '.glb'}")
+
+
+def instanced_files(out, descriptor, thumbnails, source, options, settings, split_path) -> dict:
+    """{path: bytes} of ``instanced_path(out)`` and, with ``options.write.split``,
+    one file per LOD named by ``split_path(instanced_path(out), budget)``."""
+    path = instanced_path(out)
+    files = {path: instanced_glb_bytes(descriptor, thumbnails, source, options.instanced,
+                                       settings=settings)}  # fmt: skip
+    if options.write.split:
+        for t in thumbnails:
+            files[split_path(path, t.budget)] = instanced_glb_bytes(
+                descriptor, thumbnails, source, options.instanced, [t.budget],
+                store_descriptor=False)  # fmt: skip
+    return files
