@@ -142,6 +142,13 @@ class ApproximateOptions:
     # halves' error is least; "gain" = the one whose error falls most when
     # cut at its best cut
     split: str = "gain"
+    # no part is lost: every significant part (at least min_part_area of the
+    # model's area, the decomposition's own rule, and the main body) gets a
+    # d-cylinder even when they outnumber the budget, which then holds more
+    # d-cylinders than asked; strict_budget: the budget is a hard limit and
+    # the parts beyond it are dropped (Thumbnail.parts_dropped)
+    strict_budget: bool = False
+    min_part_area: float = DecomposeOptions.min_part_area
 
 
 @dataclass(frozen=True)
@@ -254,12 +261,14 @@ def with_preset(options: Options, preset: str) -> Options:
         d, a, g = DescribeOptions(), ApproximateOptions(), GeometryOptions()
         return replace(options, describe=replace(options.describe, axis=d.axis, clamp_radii=d.clamp_radii, radii=d.radii,
                                                  median_slices=d.median_slices),
-                       approximate=replace(options.approximate, keep=a.keep, split=a.split),
+                       approximate=replace(options.approximate, keep=a.keep, split=a.split,
+                                           strict_budget=a.strict_budget),
                        geometry=replace(options.geometry, rings=g.rings), preset="default")  # fmt: skip
     if preset == "paper":
         return replace(options, describe=replace(options.describe, axis="pca", clamp_radii=False, radii="fit",
                                                  median_slices=0),
-                       approximate=replace(options.approximate, keep="volume", split="worst"),
+                       approximate=replace(options.approximate, keep="volume", split="worst",
+                                           strict_budget=True),
                        geometry=replace(options.geometry, rings="ends"), preset="paper")  # fmt: skip
     raise ValueError(f"unknown preset {preset!r} (choose from {', '.join(PRESETS)})")
 
@@ -322,7 +331,7 @@ def apply_settings(options: Options, settings: dict | None) -> Options:
 # approximate knobs that files written before them were built without (no
 # describe knobs: a glb stores its parts descriptor, slices included, and
 # regenerate never slices again, so median_slices needs no entry here)
-BEFORE = {"keep": "volume", "split": "worst"}
+BEFORE = {"keep": "volume", "split": "worst", "strict_budget": True}
 
 
 def parse_lods(lods) -> tuple[int, ...]:

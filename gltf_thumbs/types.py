@@ -129,11 +129,13 @@ class DCylinder:
 class Thumbnail:
     """The thumbnail descriptor of one LOD.
 
-    budget        : the resource limit asked for (maximum d-cylinders)
+    budget        : the d-cylinders asked for; a LOD holds more (one per
+                    significant part) when those parts outnumber it, unless
+                    built with ``ApproximateOptions.strict_budget``
     cylinders     : d-cylinders, ordered by part, then by first slice
     parts_kept    : indices of the parts this LOD shows
-    parts_dropped : indices of parts left out because the budget was smaller
-                    than the number of parts (smallest volume first)
+    parts_dropped : indices of parts left out (strict budget smaller than the
+                    number of parts, or parts below the significance rule)
     error         : sum of the d-cylinders' errors
     """
 

@@ -27,7 +27,9 @@ def test_whole_corpus_converts_and_validates(tmp_path):
             failures[e["path"]] = exc.reason
             assert not out.exists()
             continue
-        assert [len(t.cylinders) <= t.budget for t in r.geometry.thumbnails] == [True] * 3
+        assert [
+            len(t.cylinders) <= max(t.budget, len(t.parts_kept)) for t in r.geometry.thumbnails
+        ] == [True] * 3
         written.append(out)
     assert set(failures) == set(UNUSABLE), failures
     for path, word in UNUSABLE.items():

@@ -141,7 +141,7 @@ def test_inspect_counts_instances(models):
     info = summary(instanced_path(models["figure"]))
     assert info["instanced"] and not summary(models["figure"])["instanced"]
     for lod in info["lods"]:
-        assert lod["instances"] == lod["cylinders"] == lod["budget"]
+        assert lod["instances"] == lod["cylinders"] >= lod["budget"]  # one per part at least
         # every instance draws a closed 12-segment tube: 2 x 12 side + 2 x 10 cap triangles
         assert lod["triangles"] == 44 * lod["instances"]
 

@@ -8,9 +8,9 @@ from helpers import assert_valid
 from typer.testing import CliRunner
 
 from gltf_thumbs.cli.app import app
-from gltf_thumbs.stages.geometry import strip_to_triangles
 from gltf_thumbs.gltf.glb import read_glb
 from gltf_thumbs.pipeline import convert, regenerate
+from gltf_thumbs.stages.geometry import strip_to_triangles
 
 runner = CliRunner()
 
@@ -38,7 +38,7 @@ def test_layout(converted):
         assert kids[0] == f"{scene['name']}/part00"
         assert all(k.startswith(scene["name"] + "/part") for k in kids)
     budgets = {t.budget: len(t.cylinders) for t in c.thumbnails}
-    assert budgets == {7: 7, 20: 20, 50: 50}
+    assert budgets == {7: 8, 20: 20, 50: 50}  # lod7: one d-cylinder for each of 8 parts
     assert c.version == "1.0.0" and c.source["name"] == "figure.obj"
 
 
@@ -55,7 +55,9 @@ def test_schema(converted):
     import jsonschema
 
     schema = json.loads(
-        resources.files("gltf_thumbs").joinpath("gltf/schema/gltf_thumbs-1.0.0.schema.json").read_text()
+        resources.files("gltf_thumbs")
+        .joinpath("gltf/schema/gltf_thumbs-1.0.0.schema.json")
+        .read_text()
     )
     g = read_glb(converted).gltf
 
@@ -101,7 +103,7 @@ def test_regenerate_reproduces_convert(converted, tmp_path):
     out2 = tmp_path / "regen2.glb"
     r2 = regenerate(converted, out2, lods="5,100")
     assert [t.budget for t in r2.geometry.thumbnails] == [5, 100]
-    assert len(r2.geometry.thumbnails[0].cylinders) <= 5
+    assert len(r2.geometry.thumbnails[0].cylinders) == len(r2.descriptor.parts)  # one a part
     assert_valid(out2)
 
 
@@ -112,14 +114,36 @@ def test_deterministic(figure_obj, tmp_path):
 
 
 def test_budget_smaller_than_parts(figure_obj, tmp_path):
+    """By default every part shows, past the budget; --strict-budget leaves parts out."""
+    out = tmp_path / "t.glb"
+    result = runner.invoke(app, ["convert", str(figure_obj), "-o", str(out), "--lods", "2"])
+    assert result.exit_code == 0, result.output
+    assert "left out" not in result.output
+    c = read_glb(out)
+    n_parts = len(c.descriptor.parts)
+    assert len(c.thumbnails[0].cylinders) == n_parts > 2 and not c.thumbnails[0].parts_dropped
+    shown = runner.invoke(app, ["inspect", str(out)])
+    assert f"lod2: {n_parts} d-cylinders (budget 2: one per significant part)" in shown.output
+    assert_valid(out)
+    strict = tmp_path / "s.glb"
     result = runner.invoke(
-        app, ["convert", str(figure_obj), "-o", str(tmp_path / "t.glb"), "--lods", "2"]
+        app, ["convert", str(figure_obj), "-o", str(strict), "--lods", "2", "--strict-budget"]
     )
     assert result.exit_code == 0, result.output
     assert "left out" in result.output
-    c = read_glb(tmp_path / "t.glb")
+    c = read_glb(strict)
     assert len(c.thumbnails[0].cylinders) == 2 and c.thumbnails[0].parts_dropped
-    assert_valid(tmp_path / "t.glb")
+    assert_valid(strict)
+    # regenerate keeps the stored rule unless told otherwise
+    again = tmp_path / "r.glb"
+    assert (
+        runner.invoke(app, ["regenerate", str(strict), "-o", str(again), "--lods", "3"]).exit_code
+        == 0
+    )
+    assert len(read_glb(again).thumbnails[0].cylinders) == 3
+    flag = ["regenerate", str(strict), "-o", str(again), "--lods", "3", "--no-strict-budget"]
+    assert runner.invoke(app, flag).exit_code == 0
+    assert len(read_glb(again).thumbnails[0].cylinders) == n_parts
 
 
 def test_several_inputs_to_folder(figure_obj, tmp_path):
@@ -139,7 +163,7 @@ def test_inspect_json(converted):
 
     result = runner.invoke(app, ["inspect", str(converted), "--json"])
     info = json.loads(result.output)
-    assert [lod["cylinders"] for lod in info["lods"]] == [7, 20, 50]
+    assert [lod["cylinders"] for lod in info["lods"]] == [8, 20, 50]  # lod7: 8 parts
     assert info["version"] == "1.0.0" and info["bytes"] == converted.stat().st_size
 
 

@@ -51,13 +51,15 @@ def convert(
     preset: str = params.preset(),
     quantize: bool = params.quantize(),
     instanced: bool = params.instanced(),
+    strict_budget: Optional[bool] = params.strict_budget(),
     quiet: bool = params.quiet(),
 ) -> None:
     """Convert source models into glb thumbnails with several LODs."""
     from ..pipeline import convert as run
 
     try:
-        options = params.build_options(lods, split, nseg, weights, preset, quantize, instanced)
+        options = params.build_options(lods, split, nseg, weights, preset, quantize, instanced,
+                                       strict_budget)  # fmt: skip
         if len(inputs) > 1 or output.is_dir() or str(output).endswith(("/", "\\")):
             outs = [output / (Path(i).stem + ".glb") for i in inputs]
         else:
@@ -131,6 +133,7 @@ def regenerate(
     preset: Optional[str] = params.preset(stored=True),
     quantize: Optional[bool] = params.quantize(stored=True),
     instanced: Optional[bool] = params.instanced(stored=True),
+    strict_budget: Optional[bool] = params.strict_budget(stored=True),
 ) -> None:
     """New LODs from the parts descriptor stored in a glb, without the source model.
 
@@ -141,9 +144,9 @@ def regenerate(
 
     try:
         budgets = params.parse_budgets(lods)
-        params.override(Options(), split, nseg, weights, preset, quantize)  # check the flags first
-        result = run(input, output, lods=budgets,
-                     overrides=lambda o: params.override(o, split, nseg, weights, preset, quantize, instanced))  # fmt: skip
+        flags = (split, nseg, weights, preset, quantize, instanced, strict_budget)
+        params.override(Options(), *flags)  # check the flags first
+        result = run(input, output, lods=budgets, overrides=lambda o: params.override(o, *flags))
     except InputError as exc:
         fail(exc)
     counts = ", ".join(f"lod{t.budget}: {len(t.cylinders)}" for t in result.geometry.thumbnails)
@@ -183,8 +186,10 @@ def inspect(
     for lod in info["lods"]:
         n_dropped = len(lod["parts_dropped"])
         dropped = f", dropped {n_dropped} part{'s' * (n_dropped != 1)}" if n_dropped else ""
+        over = lod["budget"] is not None and (lod["cylinders"] or 0) > lod["budget"]
+        budget = f" (budget {lod['budget']}: one per significant part)" if over else ""
         typer.echo(
-            f"  {lod['name']}: {lod['cylinders']} d-cylinders, {len(lod['parts_kept'])} parts{dropped}, "
+            f"  {lod['name']}: {lod['cylinders']} d-cylinders{budget}, {len(lod['parts_kept'])} parts{dropped}, "
             + (f"{lod['instances']} instances, " if lod.get("instances") else "")
             + f"{lod['vertices']} vertices, {lod['triangles']} triangles, {lod['geometry_bytes']} geometry bytes, "
             f"error {lod['error']:.4g}"

@@ -24,9 +24,10 @@ from . import params
 
 def build_options(lods: str, split: bool, nseg: int | None, weights: str | None,
                   preset: str | None = None, quantize: bool | None = None,
-                  instanced: bool | None = None):  # fmt: skip
+                  instanced: bool | None = None, strict_budget: bool | None = None):  # fmt: skip
     """The same options as ``convert``'s flags (``params.build_options``)."""
-    return params.build_options(lods, split, nseg, weights, preset, quantize, instanced)
+    return params.build_options(lods, split, nseg, weights, preset, quantize, instanced,
+                                strict_budget)  # fmt: skip
 
 
 def _mb(n: int) -> str:
@@ -128,6 +129,7 @@ def batch_command(
     quantize: bool = params.quantize(),
     instanced: bool = params.instanced(),
     weights: Optional[str] = params.weights(),
+    strict_budget: Optional[bool] = params.strict_budget(),
     timeout: float = params.timeout(),
     memory: str = params.memory(),
     force: bool = typer.Option(False, "--force", help="Convert everything again."),
@@ -142,7 +144,7 @@ def batch_command(
     """Convert a whole library in parallel, incrementally, with an SQLite index."""
     from ..batch.coordinator import run_batch
 
-    flags = (lods, split, nseg, weights, preset, quantize, instanced)
+    flags = (lods, split, nseg, weights, preset, quantize, instanced, strict_budget)
     run = partial(run_batch, src, output, render=render, force=force, retry_failed=retry_failed,
                   rehash=rehash)  # fmt: skip
     _execute(run, flags, workers, scheduler, timeout, memory, quiet, output, "convert")
@@ -161,6 +163,7 @@ def relod_command(
     quantize: bool = params.quantize(),
     instanced: bool = params.instanced(),
     weights: Optional[str] = params.weights(),
+    strict_budget: Optional[bool] = params.strict_budget(),
     render: Optional[bool] = typer.Option(
         None, "--render/--no-render", help="Render again (default: as the batch did)."
     ),
@@ -171,7 +174,7 @@ def relod_command(
     """New LODs for a whole converted library from its stored parts descriptors (no sources)."""
     from ..batch.coordinator import run_relod
 
-    flags = (lods, split, nseg, weights, preset, quantize, instanced)
+    flags = (lods, split, nseg, weights, preset, quantize, instanced, strict_budget)
     run = partial(run_relod, library, render=render)
     _execute(run, flags, workers, scheduler, timeout, memory, quiet, library, "relod")
 

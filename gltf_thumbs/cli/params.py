@@ -102,6 +102,16 @@ def instanced(stored: bool = False):
     )
 
 
+def strict_budget(stored: bool = False):
+    """None unless given: the preset's (paper: strict) or the glb's stored rule applies."""
+    return typer.Option(
+        None,
+        "--strict-budget/--no-strict-budget" if stored else "--strict-budget",
+        help="A budget is a hard limit: parts beyond it are left out (default: every significant "
+        f"part keeps a d-cylinder, even past the budget){f'; {_STORED}' if stored else ''}.",
+    )
+
+
 def workers():
     return typer.Option(
         BatchOptions.workers,
@@ -182,7 +192,7 @@ def check_limits(timeout: float, workers: int) -> None:
 
 def override(
     options: Options, split: bool, nseg: int | None, weights: str | None, preset: str | None,
-    quantize: bool | None, instanced: bool | None = None,
+    quantize: bool | None, instanced: bool | None = None, strict_budget: bool | None = None,
 ) -> Options:  # fmt: skip
     """``options`` with the flags that were given (None: keep)."""
     if nseg is not None and not NSEG_RANGE[0] <= nseg <= NSEG_RANGE[1]:
@@ -195,6 +205,8 @@ def override(
     approx, geom = options.approximate, options.geometry
     if weights is not None:
         approx = dataclasses.replace(approx, weights=parse_weights(weights))
+    if strict_budget is not None:
+        approx = dataclasses.replace(approx, strict_budget=strict_budget)
     if nseg is not None:
         geom = dataclasses.replace(geom, nseg=nseg)  # below min_nseg, nseg wins
     if quantize is not None:
@@ -210,7 +222,8 @@ def override(
 
 def build_options(lods: str, split: bool, nseg: int | None, weights: str | None,
                   preset: str | None = None, quantize: bool | None = None,
-                  instanced: bool | None = None) -> Options:  # fmt: skip
+                  instanced: bool | None = None, strict_budget: bool | None = None) -> Options:  # fmt: skip
     """``Options`` of ``convert``'s (and ``batch``'s) flags."""
     options = Options(lods=parse_budgets(lods))
-    return override(options, split, nseg, weights, preset or Options.preset, quantize, instanced)
+    return override(options, split, nseg, weights, preset or Options.preset, quantize, instanced,
+                    strict_budget)  # fmt: skip

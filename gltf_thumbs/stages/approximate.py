@@ -9,14 +9,17 @@ Its error is the paper's E = w1*psi1 + w2*psi2 + w3*psi3 (surface from the
 ellipse perimeters, location from the skeleton offset, volume from the
 ellipse areas), each slice weighted by its thickness over the model's
 diagonal D, so errors of different parts compare in one priority queue.
-Every kept part starts as one d-cylinder; then, greedily and
-deterministically, the d-cylinder whose E falls most is cut at its best
-slice (``split="gain"``; "worst" and "best" are the paper's rule and a
-variant) until the budget is met or nothing is worth cutting. The cuts of a
-smaller budget are a prefix of a larger one's, so LODs nest. When the parts
-outnumber the budget, ``keep`` chooses which to show ("silhouette": the
-main body, then the part adding the most to the silhouette; "volume": the
-largest) and the others are listed in ``parts_dropped``.
+No part is lost: every significant part (``significant_parts``: the
+decomposition's ``min_part_area`` rule) starts as one d-cylinder, even when
+they outnumber the budget; then, greedily and deterministically, the
+d-cylinder whose E falls most is cut at its best slice (``split="gain"``;
+"worst" and "best" are the paper's rule and a variant) until the LOD holds
+``budget`` d-cylinders or nothing is worth cutting. The cuts of a smaller
+budget are a prefix of a larger one's, so LODs nest. With
+``strict_budget`` the budget is a hard limit: when the parts outnumber it,
+``keep`` chooses which to show ("silhouette": the main body, then the part
+adding the most to the silhouette; "volume": the largest) and the others
+are listed in ``parts_dropped``.
 
 Measurements and rejected variants: docs/decisions/approximate.md.
 """
@@ -35,13 +38,10 @@ from ..types import DCylinder, Part, PartsDescriptor, Thumbnail
 def approximate(
     descriptor: PartsDescriptor, budget: int, options: ApproximateOptions = ApproximateOptions()
 ) -> Thumbnail:
-    """The thumbnail descriptor of at most ``budget`` d-cylinders."""
+    """The thumbnail descriptor of ``budget`` d-cylinders, or of one per significant part."""
     _check(budget, options)
     parts = descriptor.parts
-    if options.keep == "silhouette" and len(parts) > budget:
-        kept = _keep_by_silhouette(descriptor, budget, options.keep_res, options.keep_min)
-    else:
-        kept = _keep_parts(np.array([part_volume(p) for p in parts]), budget)
+    kept = choose_parts(descriptor, budget, options)
     dropped = tuple(i for i in range(len(parts)) if i not in kept)
     done = _cut(parts, kept, budget, max(descriptor.diagonal, 1e-300), options)
     cylinders = tuple(sorted(done, key=lambda c: (c.part, c.first)))
@@ -116,10 +116,39 @@ def _cut(parts, kept, budget: int, diag: float, options: ApproximateOptions) -> 
     return done + [DCylinder(p, f, la, error_of[p, f, la]) for _, p, f, la in heap]
 
 
-def _keep_parts(volumes: np.ndarray, budget: int) -> list[int]:
-    if len(volumes) <= budget:
-        return list(range(len(volumes)))
-    order = [0] + [int(i) for i in np.argsort(-volumes[1:], kind="stable") + 1]
+def choose_parts(
+    descriptor: PartsDescriptor, budget: int, options: ApproximateOptions
+) -> list[int]:
+    """The parts a LOD of ``budget`` d-cylinders shows, sorted.
+
+    All of them when the budget allows; else the significant parts
+    (``significant_parts``; none with ``options.strict_budget``), then, while
+    the budget lasts, others by the ``options.keep`` rule.
+    """
+    parts = descriptor.parts
+    if len(parts) <= budget:
+        return list(range(len(parts)))
+    forced = [] if options.strict_budget else significant_parts(descriptor, options.min_part_area)
+    if len(forced) >= budget:
+        return forced
+    if options.keep == "silhouette":
+        return _keep_by_silhouette(descriptor, budget, options.keep_res, options.keep_min, forced)
+    return _keep_parts(np.array([part_volume(p) for p in parts]), budget, forced)
+
+
+def significant_parts(descriptor: PartsDescriptor, min_area: float) -> list[int]:
+    """The main body and every part of at least ``min_area`` of the parts' total area."""
+    area = np.array([p.area for p in descriptor.parts], dtype=np.float64)
+    total = max(float(area.sum()), 1e-300)
+    return [0] + [i for i in range(1, len(area)) if area[i] >= min_area * total]
+
+
+def _keep_parts(volumes: np.ndarray, budget: int, forced=()) -> list[int]:
+    """The main body and the ``forced`` parts, then the largest by volume."""
+    first = [0] + [p for p in forced if p != 0]
+    order = first + [
+        int(i) + 1 for i in np.argsort(-volumes[1:], kind="stable") if i + 1 not in first
+    ]
     return sorted(order[:budget])
 
 
@@ -136,7 +165,7 @@ SPLIT_RULES = ("worst", "best", "gain")
 
 
 def _keep_by_silhouette(
-    descriptor: PartsDescriptor, budget: int, res: int, keep_min: float = 0.0
+    descriptor: PartsDescriptor, budget: int, res: int, keep_min: float = 0.0, forced=()
 ) -> list[int]:
     """The main body, then greedily the part that adds the most silhouette.
 
@@ -144,12 +173,12 @@ def _keep_by_silhouette(
     into ``res`` x ``res`` orthographic masks of the model from the 7 VIEWS;
     a part adds the pixels no part kept so far covers, summed over the
     views. A part hidden in the body's silhouette adds nothing however big
-    it is. Ties go to the lower part index.
+    it is. Ties go to the lower part index. The ``forced`` parts are kept first.
     """
     masks = part_masks(descriptor, max(int(res), 8))
-    covered = masks[0].copy()
-    kept = [0]
-    left = list(range(1, len(masks)))
+    kept = [0] + [p for p in forced if p != 0]
+    covered = np.logical_or.reduce(masks[kept])
+    left = [p for p in range(1, len(masks)) if p not in kept]
     while len(kept) < budget and left:
         gains = [int((masks[p] & ~covered).sum()) for p in left]
         if max(gains) < keep_min * covered.sum():
