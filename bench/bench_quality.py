@@ -63,6 +63,24 @@ def thumbnail_mesh(geometry, budget):
     return np.vstack(vs), np.vstack(fs)
 
 
+def file_mesh(data: bytes):
+    """(vertices, faces) of the one LOD of glb ``data`` as our renderer reads it."""
+    import tempfile
+
+    from gltf_thumbs.renderer.model import load_model
+
+    with tempfile.NamedTemporaryFile(suffix=".glb") as fh:
+        fh.write(data)
+        fh.flush()
+        lod = load_model(fh.name).lod()
+    vs, fs, off = [], [], 0
+    for part in lod.parts:
+        vs.append(part.positions.astype(np.float64))
+        fs.append(part.faces.astype(np.int64) + off)
+        off += len(part.positions)
+    return np.vstack(vs), np.vstack(fs)
+
+
 def strip_to_triangles_all(geometry, budget):
     return np.vstack([strip_to_triangles(strip) for _, _, _, strip in geometry.lod(budget)])
 
@@ -102,12 +120,13 @@ def run_model(path: Path, seg_path: Path, coacd: bool, keep_masks: bool):
         for budget in LODS:
             for preset, method in (("default", "ours"), ("paper", "paper")):
                 r = ours[preset]
-                vt, ft = thumbnail_mesh(r.geometry, budget)
-                # the --split file as convert writes it: quantized (KHR_mesh_quantization,
-                # positions move by < 3e-6 of the diagonal, so the metrics of the float
-                # geometry are those of the file); r.size is the whole glb convert wrote
+                # the --split file as convert writes it, measured as read back from
+                # its bytes (int8 positions per part: a vertex moves by up to half a
+                # step of its part's box / 254); r.size is the whole glb convert wrote
                 quantize = with_preset(Options(), preset).geometry.quantize
-                nbytes = len(glb_bytes(None, r.geometry, {}, [budget], quantize=quantize))
+                data = glb_bytes(None, r.geometry, {}, [budget], quantize=quantize)
+                vt, ft = file_mesh(data)
+                nbytes = len(data)
                 add(method, budget, vt, ft, nbytes, {"glb_all": r.size})
                 if method == "ours":
                     # the same file with --no-quantize (float32 positions and normals)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from .errors import InputError
 
 DEFAULT_LODS: tuple[int, ...] = (7, 20, 50)
-DESCRIPTOR_VERSION = "1.0.0"
+DESCRIPTOR_VERSION = "2.0.0"
 EXTRAS_KEY = "gltf_thumbs"
 
 

@@ -39,7 +39,7 @@ def test_layout(converted):
         assert all(k.startswith(scene["name"] + "/part") for k in kids)
     budgets = {t.budget: len(t.cylinders) for t in c.thumbnails}
     assert budgets == {7: 8, 20: 20, 50: 50}  # lod7: one d-cylinder for each of 8 parts
-    assert c.version == "1.0.0" and c.source["name"] == "figure.obj"
+    assert c.version == "2.0.0" and c.source["name"] == "figure.obj"
 
 
 def test_validator_clean(converted):
@@ -56,7 +56,7 @@ def test_schema(converted):
 
     schema = json.loads(
         resources.files("gltf_thumbs")
-        .joinpath("gltf/schema/gltf_thumbs-1.0.0.schema.json")
+        .joinpath("gltf/schema/gltf_thumbs-2.0.0.schema.json")
         .read_text()
     )
     g = read_glb(converted).gltf
@@ -164,7 +164,7 @@ def test_inspect_json(converted):
     result = runner.invoke(app, ["inspect", str(converted), "--json"])
     info = json.loads(result.output)
     assert [lod["cylinders"] for lod in info["lods"]] == [8, 20, 50]  # lod7: 8 parts
-    assert info["version"] == "1.0.0" and info["bytes"] == converted.stat().st_size
+    assert info["version"] == "2.0.0" and info["bytes"] == converted.stat().st_size
 
 
 def test_options_reach_the_file(figure_obj, tmp_path):
@@ -249,3 +249,38 @@ def test_public_api_names_are_callables():
     from gltf_thumbs.stages.describe import describe
 
     assert callable(decompose) and callable(describe) and callable(approximate)
+
+
+def test_descriptor_1x_is_refused_clearly(converted, tmp_path):
+    """A glb of descriptor major version 1 (the layout before 2.0.0) is an InputError, exit 2."""
+    from gltf_thumbs.errors import InputError
+    from gltf_thumbs.gltf.container import pack_glb, unpack_glb
+
+    gltf, data = unpack_glb(converted.read_bytes())
+    for obj in [gltf["extras"]] + [s["extras"] for s in gltf["scenes"]]:
+        obj["gltf_thumbs"]["version"] = "1.0.0"
+    old = tmp_path / "old.glb"
+    old.write_bytes(pack_glb(gltf, data))
+    with pytest.raises(InputError, match="descriptor version 1.0.0 is not supported"):
+        read_glb(old)
+    result = runner.invoke(app, ["regenerate", str(old), "-o", str(tmp_path / "new.glb")])
+    assert result.exit_code == 2 and "version 1.0.0 is not supported" in result.output
+    assert not (tmp_path / "new.glb").exists()
+
+
+def test_parts_are_int8_under_their_own_node(converted):
+    """Each part's nodes dequantize its int8 positions (its box in about 254 steps)."""
+    c = read_glb(converted)
+    g = c.gltf
+    used: dict[str, list] = {}
+    for node in g["nodes"]:
+        if "mesh" not in node:
+            continue
+        prim = g["meshes"][node["mesh"]]["primitives"][0]
+        assert g["accessors"][prim["attributes"]["POSITION"]]["componentType"] == 5120
+        q = c.accessor(prim["attributes"]["POSITION"])[np.unique(c.accessor(prim["indices"]))]
+        used.setdefault(node["name"].split("/")[1], []).append(q)
+        assert len(set(node["scale"])) == 1  # uniform: normals stay undistorted
+    assert len(used) > 1
+    for part, qs in used.items():  # the scale is rounded up to 2 digits: within 10%
+        assert 110 <= np.abs(np.concatenate(qs)).max() <= 127, part

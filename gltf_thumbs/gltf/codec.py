@@ -1,29 +1,25 @@
-"""The descriptors' storage encoding in glTF extras (schema version 1.0.0).
+"""The descriptors' storage encoding in glTF extras (schema version 2.0.0).
 
 Public: ``encode_parts``, ``decode_parts``, ``encode_thumbnail``,
 ``decode_thumbnail``, ``roundtrip`` and ``Blob`` (the binary builder).
 The fields are documented in docs/descriptor.md and checked by
-gltf_thumbs/gltf/schema/gltf_thumbs-1.0.0.schema.json.
+gltf_thumbs/gltf/schema/gltf_thumbs-2.0.0.schema.json.
 
-Design:
-- Small values (frames, extents, counts) are JSON numbers; arrays that grow
-  with the model (the slices, the d-cylinders) are binary buffer data in
-  bufferViews referenced from extras.
-- Slices are stored as uint16, quantized per part and per column between a
-  stored min and max: 8 bytes a slice instead of 32 as float64, with a step
-  of 1/65535 of the part's range (far below a pixel of any thumbnail).
-- A part's frame, extent, dequantization range and area are one float32 row
-  of the ``frames`` table (92 bytes); as JSON numbers they took ~470 bytes a
-  part, 3.8 KB of a median 31.8 KB glb over the Princeton models. float32
-  keeps positions to 6e-8 of the coordinates' magnitude.
-- The pipeline approximates from the *decoded* descriptor (``roundtrip``), so
-  ``regenerate`` on a glb sees exactly the numbers ``convert`` used and
-  reproduces its LODs bit for bit.
-- Surface samples are not stored: re-LOD needs only the slices, and the
-  samples (6000 points, 72 KB as float32) would be 3x the whole glb.
+Small values (source, bounds, seed, settings) are JSON; the tables that grow
+with the model are binary in bufferViews. The parts descriptor is one
+deflate-compressed table block: per part a float32 frame row (rotation,
+translation, extent, dequantization range, area) and its counts, then every
+slice as four uint8 values quantized per part and column between the frame's
+min and max (delta coded along the part), then a bit per slice for the
+interpolated ones. A LOD's d-cylinders are one uint16 + float32 table. The
+pipeline approximates from the *decoded* descriptor (``roundtrip``), so
+``regenerate`` sees exactly the numbers ``convert`` used and reproduces its
+LODs byte for byte. Measurements and the 1.x layout: docs/decisions/gltf.md.
 """
 
 from __future__ import annotations
+
+import zlib
 
 import numpy as np
 
@@ -49,32 +45,39 @@ def _short(values) -> np.ndarray:
     return np.vectorize(lambda v: float(f"{v:.7g}"), otypes=[np.float64])(arr) if arr.size else arr
 
 
+SLICE_STEPS = 255  # uint8 slices: value = min + q / 255 * (max - min)
+
+
 def encode_parts(
     descriptor: PartsDescriptor, blob: Blob, source: dict, settings: dict | None = None
 ) -> dict:
-    """The parts descriptor as a JSON object; its per-part and per-slice tables go into ``blob``."""
-    rows, frames, counts, filled = [], [], [], []
-    first_row = 0
+    """The parts descriptor as a JSON object; its tables go into ``blob`` (one bufferView)."""
+    frames, counts, slices, filled = [], [], [], []
     for part in descriptor.parts:
         values = np.concatenate([part.centers, part.radii], axis=1)  # (k, 4)
         lo = values.min(axis=0).astype(np.float32).astype(np.float64)
         hi = values.max(axis=0).astype(np.float32).astype(np.float64)
         span = np.where(hi > lo, hi - lo, 1.0)
-        q = np.clip(np.round((values - lo) / span * 65535), 0, 65535).astype(np.uint16)
-        rows.append(q)
+        q = np.clip(np.round((values - lo) / span * SLICE_STEPS), 0, SLICE_STEPS).astype(np.uint8)
+        slices.append(np.diff(q, axis=0, prepend=np.zeros((1, 4), np.uint8)))  # mod 256
         frames.append(
             np.concatenate(
                 [part.rotation.ravel(), part.translation, [part.x0, part.dx], lo, hi, [part.area]]
             )
         )
         counts.append((part.n_slices, part.n_samples))
-        filled.extend((first_row + np.flatnonzero(part.filled)).tolist())
-        first_row += part.n_slices
-    view = blob.add(np.concatenate(rows))
-    frame_view = blob.add(np.asarray(frames, dtype="<f4"))
-    count_view = blob.add(np.asarray(counts, dtype="<u4"))
+        filled.append(np.asarray(part.filled, bool))
+    counts = np.asarray(counts, np.int64)
+    raw = b"".join([
+        np.asarray(frames, "<f4").tobytes(),
+        counts[:, 1].astype("<u4").tobytes(),
+        counts[:, 0].astype("<u2").tobytes(),
+        np.concatenate(slices).tobytes(),
+        np.packbits(np.concatenate(filled), bitorder="little").tobytes(),
+    ])  # fmt: skip
+    view = blob.add(np.frombuffer(zlib.compress(raw, 9), np.uint8))
     extra = {"settings": settings} if settings else {}
-    out = {
+    return {
         **extra,
         "version": DESCRIPTOR_VERSION,
         "kind": "parts",
@@ -82,35 +85,34 @@ def encode_parts(
         "bounds": _short(descriptor.bounds).tolist(),
         "seed": int(descriptor.seed),
         "count": len(descriptor.parts),
-        "frames": {"bufferView": frame_view, "componentType": "float32", "columns": FRAME_COLUMNS},
-        "counts": {"bufferView": count_view, "componentType": "uint32", "columns": COUNT_COLUMNS},
-        "slices": {
-            "bufferView": view,
-            "componentType": "uint16",
-            "columns": SLICE_COLUMNS,
-            "rows": first_row,
-        },
+        "tables": {"bufferView": view, "encoding": "deflate", "slices": int(counts[:, 0].sum())},
     }
-    if filled:  # rows (of the slices table) that were interpolated
-        out["filled"] = filled
-    return out
 
 
 def decode_parts(obj: dict, view_bytes) -> PartsDescriptor:
     """Inverse of ``encode_parts``; ``view_bytes(index) -> bytes`` reads a bufferView."""
-    n = int(obj["count"])
-    table = np.frombuffer(view_bytes(obj["slices"]["bufferView"]), dtype="<u2")
-    table = table.reshape(-1, len(SLICE_COLUMNS)).astype(np.float64)
-    frames = np.frombuffer(view_bytes(obj["frames"]["bufferView"]), dtype="<f4")
-    frames = frames.reshape(n, len(FRAME_COLUMNS)).astype(np.float64)
-    counts = np.frombuffer(view_bytes(obj["counts"]["bufferView"]), dtype="<u4").reshape(n, 2)
-    filled_rows = np.zeros(len(table), bool)
-    filled_rows[np.asarray(obj.get("filled", []), dtype=int)] = True  # re-savers drop empty lists
+    n, rows = int(obj["count"]), int(obj["tables"]["slices"])
+    try:
+        raw = zlib.decompress(view_bytes(obj["tables"]["bufferView"]))
+    except zlib.error as exc:
+        raise ValueError(f"the parts tables do not inflate: {exc}") from None
+    sizes = [n * len(FRAME_COLUMNS) * 4, n * 4, n * 2, rows * 4, (rows + 7) // 8]
+    if len(raw) != sum(sizes):
+        raise ValueError(f"the parts tables hold {len(raw)} bytes, not {sum(sizes)}")
+    ends = np.cumsum(sizes)
+    frames = np.frombuffer(raw[: ends[0]], "<f4").reshape(n, -1).astype(np.float64)
+    samples = np.frombuffer(raw[ends[0] : ends[1]], "<u4")
+    n_slices = np.frombuffer(raw[ends[1] : ends[2]], "<u2").astype(np.int64)
+    deltas = np.frombuffer(raw[ends[2] : ends[3]], np.uint8).reshape(rows, 4)
+    bits = np.frombuffer(raw[ends[3] :], np.uint8)
+    filled = np.unpackbits(bits, count=rows, bitorder="little").astype(bool)
+    if n_slices.sum() != rows:
+        raise ValueError(f"parts hold {n_slices.sum()} slices, the slices table {rows}")
     parts, first = [], 0
-    for f, (n_slices, n_samples) in zip(frames, counts):
+    for f, k, m in zip(frames, n_slices, samples):
         lo, hi = f[14:18], f[18:22]
-        q = table[first : first + n_slices]
-        values = lo + q / 65535 * np.where(hi > lo, hi - lo, 0.0)
+        q = np.cumsum(deltas[first : first + k], axis=0, dtype=np.uint8).astype(np.float64)
+        values = lo + q / SLICE_STEPS * np.where(hi > lo, hi - lo, 0.0)
         parts.append(
             Part(
                 rotation=f[:9].reshape(3, 3).copy(),
@@ -119,14 +121,12 @@ def decode_parts(obj: dict, view_bytes) -> PartsDescriptor:
                 dx=float(f[13]),
                 centers=values[:, :2].copy(),
                 radii=values[:, 2:].copy(),
-                filled=filled_rows[first : first + n_slices].copy(),
+                filled=filled[first : first + k].copy(),
                 area=float(f[22]),
-                n_samples=int(n_samples),
+                n_samples=int(m),
             )
         )
-        first += int(n_slices)
-    if first != len(table):
-        raise ValueError(f"parts hold {first} slices, the slices table {len(table)}")
+        first += int(k)
     return PartsDescriptor(
         parts=tuple(parts),
         bounds=np.asarray(obj["bounds"], dtype=np.float64),
@@ -135,9 +135,13 @@ def decode_parts(obj: dict, view_bytes) -> PartsDescriptor:
 
 
 def encode_thumbnail(thumb: Thumbnail, blob: Blob) -> dict:
-    """A LOD's thumbnail descriptor as a JSON object; its d-cylinders go into ``blob``."""
-    table = np.array([[c.part, c.first, c.last] for c in thumb.cylinders], dtype=np.uint16)
-    errors = np.array([c.error for c in thumb.cylinders], dtype=np.float32)
+    """A LOD's thumbnail descriptor as a JSON object; its d-cylinders go into ``blob``.
+
+    The table: uint16 (part, first, last) per d-cylinder, then a float32 error each.
+    """
+    table = np.array([[c.part, c.first, c.last] for c in thumb.cylinders], "<u2").reshape(-1, 3)
+    errors = np.array([c.error for c in thumb.cylinders], "<f4")
+    view = blob.add(np.frombuffer(table.tobytes() + errors.tobytes(), np.uint8))
     return {
         "version": DESCRIPTOR_VERSION,
         "kind": "thumbnail",
@@ -146,18 +150,17 @@ def encode_thumbnail(thumb: Thumbnail, blob: Blob) -> dict:
         "error": float(_short(thumb.error)),
         "partsKept": list(thumb.parts_kept),
         "partsDropped": list(thumb.parts_dropped),
-        "cylinders": {
-            "bufferView": blob.add(table.reshape(-1, 3)),
-            "componentType": "uint16",
-            "columns": CYLINDER_COLUMNS,
-        },
-        "cylinderErrors": {"bufferView": blob.add(errors), "componentType": "float32"},
+        "cylinders": {"bufferView": view},
     }
 
 
 def decode_thumbnail(obj: dict, view_bytes) -> Thumbnail:
-    table = np.frombuffer(view_bytes(obj["cylinders"]["bufferView"]), dtype="<u2").reshape(-1, 3)
-    errors = np.frombuffer(view_bytes(obj["cylinderErrors"]["bufferView"]), dtype="<f4")
+    n = int(obj["count"])
+    raw = view_bytes(obj["cylinders"]["bufferView"])
+    if len(raw) != 10 * n:
+        raise ValueError(f"the d-cylinder table holds {len(raw)} bytes, not {10 * n}")
+    table = np.frombuffer(raw[: 6 * n], "<u2").reshape(n, 3)
+    errors = np.frombuffer(raw[6 * n :], "<f4")
     cylinders = tuple(
         DCylinder(int(p), int(f), int(la), float(e)) for (p, f, la), e in zip(table, errors)
     )

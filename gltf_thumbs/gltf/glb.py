@@ -5,12 +5,14 @@ Public: ``write_glb(path, descriptor, geometry, source)``, ``glb_bytes(...)``,
 
 Every LOD is a scene ``lod<budget>`` (increasing budget, the finest is the
 default) whose root node holds one node per part; each part of a LOD is one
-triangle-strip primitive with one material per part. One POSITION/NORMAL
-accessor pair serves the whole file; a mesh is shared by the LODs that draw
-the same triangles. The parts descriptor sits in the root extras, each LOD's
-thumbnail descriptor in its scene's extras (``codec``). The JSON is built as
-a dict and packed by ``container.pack_glb``, which keeps the bytes under our
-control; files are read back through ``container`` as well.
+triangle-strip primitive, a mesh shared by the LODs that draw the same
+triangles, with one material per colour. Quantized (the default), a part's
+positions are int8 in its own box, dequantized by its nodes' translation and
+uniform scale (``quantize``). The vertices are one bufferView with an accessor
+pair per vertex group: the parts with many vertices alone, the rest together,
+whichever makes fewer bytes (one-byte indices under 256 vertices). The parts
+descriptor sits in the root extras, each LOD's thumbnail descriptor in its
+scene's extras (``codec``). The JSON is a dict packed by ``container``.
 docs/descriptor.md is the contract; docs/decisions/gltf.md has the layout's
 measurements.
 """
@@ -36,15 +38,13 @@ from .container import (
     COMPONENT_DTYPE,
     ELEMENT_ARRAY_BUFFER,
     FLOAT,
-    SHORT,
     TYPE_WIDTH,
-    UBYTE,
-    UINT,
-    USHORT,
     Accessors,
     pack_glb,
     unpack_glb,
 )
+from .quantize import dequantization, f32, index_type, position_type, unit_i8, vertex_rows
+from .quantize import quantize as quantize_positions
 
 __all__ = ["COMPONENT_DTYPE", "TYPE_WIDTH", "pack_glb", "glb_bytes", "read_glb", "write_glb"]
 
@@ -78,10 +78,9 @@ def glb_bytes(
 ) -> bytes:
     """The glb of ``geometry``'s LODs (all, or ``budgets``) and descriptors.
 
-    ``quantize``: KHR_mesh_quantization, int16 positions (the box of every
-    shown part in 65534 steps, dequantized by the translation and uniform
-    scale of each LOD's root node: once per LOD, not per part node) and
-    int8 normalized normals: 12 bytes a vertex instead of 24.
+    ``quantize``: KHR_mesh_quantization, int8 positions (each part's box in
+    254 steps, dequantized by the translation and uniform scale of the part's
+    nodes) and int8 normalized normals: 8 bytes a vertex instead of 24.
 
     ``descriptor`` None leaves the parts descriptor out (the ``--split`` files).
     """
@@ -102,94 +101,139 @@ def glb_bytes(
         gltf["extras"] = {EXTRAS_KEY: encode_parts(descriptor, blob, source, settings)}
 
     shown = sorted({p for t in thumbs for p in t.parts_kept})
-    gltf["materials"] = [_material(p) for p in shown]
+    # one material per colour: parts past the palette's length share them
+    colours = list(dict.fromkeys(part_colour(p) for p in shown))
+    gltf["materials"] = [_material(c) for c in colours]
     # a file of some LODs only (--split) keeps only the vertices they use
     by_part = {g.part: g for g in geometry.parts}
     by_part = {p: _used_only(by_part[p], [t.budget for t in thumbs]) for p in shown}
-    base, dequant = _vertex_accessors(gltf, blob, [by_part[p] for p in shown], quantize)
-    _lod_scenes(gltf, blob, thumbs, by_part, base, dequant)
+    budget_list = [t.budget for t in thumbs]
+    groups = _vertex_groups([by_part[p] for p in shown], budget_list)
+    vertices = _vertex_accessors(gltf, blob, groups, quantize)
+    _lod_scenes(gltf, blob, thumbs, by_part, vertices)
     gltf["scene"] = len(gltf["scenes"]) - 1  # the finest LOD
     data = blob.padded()
     gltf["buffers"].append({"byteLength": len(data)})
     return pack_glb(gltf, data)
 
 
-def _vertex_accessors(gltf: dict, blob: Blob, parts: list[PartGeometry], quantize: bool):
-    """Append the file's one POSITION (0) and NORMAL (1) accessor of ``parts``' vertices.
+GROUP_JSON = 200  # bytes of JSON a POSITION + NORMAL accessor pair costs, about
 
-    One interleaved vertex bufferView for the whole file: every part of every
-    LOD indexes into it (a part's strip indices are offset by where its
-    vertices start; per-part accessors cost ~190 bytes of JSON each). Returns
-    (part -> first vertex, the LOD root nodes' dequantization translation and
-    scale, empty without ``quantize``).
+
+def _vertex_groups(parts: list[PartGeometry], budgets: list[int]) -> list[list[PartGeometry]]:
+    """``parts`` split into groups that each get one POSITION + NORMAL accessor pair.
+
+    An index into a group of < 256 vertices takes one byte, else two; a group
+    costs ~200 bytes of JSON. The parts with the most vertices get a group of
+    their own one by one, and the split with the fewest estimated bytes wins
+    (often: the big parts alone, every small part together under 256).
     """
-    base: dict[int, int] = {}
-    n_vertices = 0
-    for g in parts:
-        base[g.part] = n_vertices
-        n_vertices += len(g.positions)
+
+    def width(n: int) -> int:
+        return np.dtype(index_type(n)[1]).itemsize
+
+    count = {g.part: sum(len(g.indices[b]) for b in budgets if b in g.indices) for g in parts}
+    order = sorted(parts, key=lambda g: (-len(g.positions), g.part))
+    best, best_k = None, 0
+    for k in range(len(order) + 1):
+        own, rest = order[:k], order[k:]
+        n_rest = sum(len(g.positions) for g in rest)
+        cost = GROUP_JSON * (k + bool(rest))
+        cost += sum(count[g.part] * width(len(g.positions)) for g in own)
+        cost += sum(count[g.part] for g in rest) * width(n_rest)
+        if best is None or cost < best:
+            best, best_k = cost, k
+    own = sorted(order[:best_k], key=lambda g: g.part)
+    rest = sorted(order[best_k:], key=lambda g: g.part)
+    return ([rest] if rest else []) + [[g] for g in own]
+
+
+def _vertex_accessors(gltf: dict, blob: Blob, groups: list[list[PartGeometry]], quantize: bool):
+    """One interleaved vertex bufferView; a POSITION + NORMAL accessor pair per group.
+
+    Returns part -> (attributes, first vertex in its group, index componentType,
+    index dtype, its nodes' dequantization translation and scale (empty without
+    ``quantize``)).
+    """
+    parts = [g for group in groups for g in group]
     if not parts:
-        return base, {}
-    dequant: dict = {}
-    positions = np.concatenate([g.positions for g in parts]).astype(np.float64)
-    normals = np.concatenate([g.normals for g in parts])
+        return {}
+    dequant: dict[int, dict] = {}
     if quantize:
-        lo, hi = positions.min(axis=0), positions.max(axis=0)
-        center = np.array([_f32(v) for v in (lo + hi) / 2])
-        scale = _f32(max(float((hi - lo).max()), 1e-30) / 65534)
-        dequant = {"translation": [float(v) for v in center], "scale": [scale] * 3}
-        rows, pos_min, pos_max = _quantized(positions, normals, center, scale)
-        pos_type, nrm_type, nrm_norm = SHORT, BYTE, {"normalized": True}
+        q = []
+        for g in parts:
+            center, scale = dequantization(g.positions, 8)
+            dequant[g.part] = {"translation": center, "scale": [scale] * 3}
+            q.append(quantize_positions(g.positions, center, scale, 8))
+        values = np.concatenate(q)
+        rows, stride, normal_offset = vertex_rows(
+            values, unit_i8(np.concatenate([g.normals for g in parts]))
+        )
+        pos_type, nrm_type, nrm_norm = position_type(values), BYTE, {"normalized": True}
         gltf["extensionsUsed"] = gltf["extensionsRequired"] = ["KHR_mesh_quantization"]
     else:
-        rows = np.concatenate([positions, normals], axis=1).astype(np.float32).view(np.uint8)
-        pos_min = [_f32(v) for v in positions.min(axis=0)]
-        pos_max = [_f32(v) for v in positions.max(axis=0)]
+        values = np.concatenate([g.positions for g in parts]).astype(np.float32)
+        normals = np.concatenate([g.normals for g in parts]).astype(np.float32)
+        rows = np.concatenate([values, normals], axis=1).view(np.uint8)
+        stride, normal_offset = 24, 12
         pos_type, nrm_type, nrm_norm = FLOAT, FLOAT, {}
-    vertex_view = blob.add(np.ascontiguousarray(rows), ARRAY_BUFFER)
-    blob.views[vertex_view]["byteStride"] = 12 if quantize else 24
-    gltf["accessors"].append({"bufferView": vertex_view, "componentType": pos_type,
-                              "count": n_vertices, "type": "VEC3", "min": pos_min, "max": pos_max})  # fmt: skip
-    gltf["accessors"].append({"bufferView": vertex_view, "byteOffset": 8 if quantize else 12,
-                              "componentType": nrm_type, **nrm_norm, "count": n_vertices, "type": "VEC3"})  # fmt: skip
-    return base, dequant
+    view = blob.add(np.ascontiguousarray(rows), ARRAY_BUFFER)
+    blob.views[view]["byteStride"] = stride
+    out, start = {}, 0
+    for group in groups:
+        n = sum(len(g.positions) for g in group)
+        v = values[start : start + n]
+        lo, hi = v.min(axis=0).tolist(), v.max(axis=0).tolist()
+        if not quantize:
+            lo, hi = [f32(x) for x in lo], [f32(x) for x in hi]
+        offset = {"byteOffset": start * stride} if start else {}
+        attributes = {"POSITION": len(gltf["accessors"]), "NORMAL": len(gltf["accessors"]) + 1}
+        gltf["accessors"].append({"bufferView": view, **offset, "componentType": pos_type,
+                                  "count": n, "type": "VEC3", "min": lo, "max": hi})  # fmt: skip
+        gltf["accessors"].append({"bufferView": view, "byteOffset": start * stride + normal_offset,
+                                  "componentType": nrm_type, **nrm_norm, "count": n, "type": "VEC3"})  # fmt: skip
+        first = 0
+        for g in group:
+            out[g.part] = (attributes, first, *index_type(n), dequant.get(g.part, {}))
+            first += len(g.positions)
+        start += n
+    return out
 
 
-def _lod_scenes(gltf, blob: Blob, thumbs, by_part, base: dict, dequant: dict) -> None:
+def _lod_scenes(gltf, blob: Blob, thumbs, by_part, vertices: dict) -> None:
     """Append one scene per LOD: root node, one node per part, its strip mesh.
 
     All index data goes in one bufferView; identical LOD meshes are shared.
     """
-    n_vertices = gltf["accessors"][0]["count"] if gltf["accessors"] else 0
     accessors = gltf["accessors"]
-    material_of = {p: i for i, p in enumerate(sorted(by_part))}
-    attributes = {"POSITION": 0, "NORMAL": 1}
-    ctype, dtype = _index_type(n_vertices)
-    itemsize = np.dtype(dtype).itemsize
+    colours = list(dict.fromkeys(part_colour(p) for p in sorted(by_part)))
+    material_of = {p: colours.index(part_colour(p)) for p in by_part}
     index_chunks: list[bytes] = []
     index_size = 0
     pending: list[dict] = []
     mesh_of: dict[tuple[int, bytes], int] = {}
     for t in thumbs:
         root = len(gltf["nodes"])
-        gltf["nodes"].append({"name": t.name, "children": [], **dequant})
+        gltf["nodes"].append({"name": t.name, "children": []})
         for p in t.parts_kept:
-            raw = (by_part[p].indices[t.budget].astype(np.int64) + base[p]).astype(dtype).tobytes()
+            attributes, first, ctype, dtype, dequant = vertices[p]
+            raw = (by_part[p].indices[t.budget].astype(np.int64) + first).astype(dtype).tobytes()
             key = (p, raw)
             if key not in mesh_of:
+                pad = -index_size % np.dtype(dtype).itemsize  # offsets: multiples of the size
+                index_chunks += [b"\x00" * pad, raw]
+                index_size += pad
                 acc = {"bufferView": -1, "byteOffset": index_size, "componentType": ctype,
-                       "count": len(raw) // itemsize, "type": "SCALAR"}  # fmt: skip
+                       "count": len(raw) // np.dtype(dtype).itemsize, "type": "SCALAR"}  # fmt: skip
+                index_size += len(raw)
                 accessors.append(acc)
                 pending.append(acc)
-                pad = -len(raw) % itemsize  # accessor offsets: multiples of the size
-                index_chunks += [raw, b"\x00" * pad]
-                index_size += len(raw) + pad
                 prim = {"attributes": attributes, "indices": len(accessors) - 1,
                         "material": material_of[p], "mode": 5}  # fmt: skip
                 gltf["meshes"].append({"primitives": [prim]})
                 mesh_of[key] = len(gltf["meshes"]) - 1
             gltf["nodes"][root]["children"].append(len(gltf["nodes"]))
-            gltf["nodes"].append({"name": f"{t.name}/part{p:02d}", "mesh": mesh_of[key]})
+            gltf["nodes"].append({"name": f"{t.name}/part{p:02d}", "mesh": mesh_of[key], **dequant})
         gltf["scenes"].append(
             {"name": t.name, "nodes": [root], "extras": {EXTRAS_KEY: encode_thumbnail(t, blob)}}
         )
@@ -211,44 +255,10 @@ def _used_only(g: PartGeometry, budgets: list[int]) -> PartGeometry:
                    indices={b: new[i] for b, i in strips.items()})  # fmt: skip
 
 
-def _quantized(positions: np.ndarray, normals: np.ndarray, center: np.ndarray, scale: float):
-    """(rows (v, 12) uint8, position min, max) of KHR_mesh_quantization vertices.
-
-    A row: int16 x, y, z, 2 padding bytes, int8 normalized normal, 1 padding
-    byte (attribute offsets and the stride stay multiples of 4). The LOD root
-    node's uniform scale keeps normals undistorted.
-    """
-    pos = positions.astype(np.float64)
-    q = np.clip(np.round((pos - center) / scale), -32767, 32767).astype("<i2")
-    n = np.clip(np.round(normals.astype(np.float64) * 127), -127, 127).astype(np.int8)
-    rows = np.zeros((len(pos), 12), np.uint8)
-    rows[:, 0:6] = q.view(np.uint8).reshape(-1, 6)
-    rows[:, 8:11] = n.view(np.uint8)
-    return rows, [int(v) for v in q.min(axis=0)], [int(v) for v in q.max(axis=0)]
-
-
-def _material(part: int) -> dict:
-    return {
-        "name": f"part{part:02d}",
-        "pbrMetallicRoughness": {
-            "baseColorFactor": [*part_colour(part), 1.0],
-            "metallicFactor": 0.0,
-            "roughnessFactor": 0.7,
-        },
-    }
-
-
-def _index_type(n_vertices: int) -> tuple[int, type]:
-    if n_vertices < 256:
-        return UBYTE, np.uint8
-    if n_vertices < 65536:
-        return USHORT, np.uint16
-    return UINT, np.uint32
-
-
-def _f32(value: float) -> float:
-    """Shortest decimal that reads back as the same float32 (accessor min/max)."""
-    return float(str(np.float32(value)))
+def _material(colour: tuple[float, float, float]) -> dict:
+    """A part colour, not metallic, rough (the default roughness 1); the part
+    names are on the nodes."""
+    return {"pbrMetallicRoughness": {"baseColorFactor": [*colour, 1], "metallicFactor": 0}}
 
 
 def write_atomic(path: str | os.PathLike, data: bytes) -> None:
@@ -326,6 +336,7 @@ def read_glb(path: str | os.PathLike, require_descriptor: bool = True) -> GlbCon
         for scene in gltf.get("scenes", []):
             t = (scene.get("extras") or {}).get(EXTRAS_KEY)
             if t is not None:
+                _check_version(path, t)
                 thumbs.append(decode_thumbnail(t, view_bytes))
     except (KeyError, ValueError, IndexError, TypeError) as exc:
         raise InputError(path, f"has a damaged gltf-thumbs descriptor: {exc}") from None
@@ -350,10 +361,16 @@ def _parts_extras(path: Path, gltf: dict, require: bool) -> dict | None:
                 f"has no gltf-thumbs parts descriptor (extras.{EXTRAS_KEY}); was it written by gltf-thumbs?",
             )
         return None
-    file_version = extras.get("version")
-    if str(file_version).split(".")[0] != DESCRIPTOR_VERSION.split(".")[0]:
+    _check_version(path, extras)
+    return extras
+
+
+def _check_version(path: Path, obj: dict) -> None:
+    """Refuse a descriptor of another major version (1.x files: see docs/descriptor.md)."""
+    version = obj.get("version")
+    if str(version).split(".")[0] != DESCRIPTOR_VERSION.split(".")[0]:
         raise InputError(
             path,
-            f"descriptor version {file_version} is not supported (this is {DESCRIPTOR_VERSION})",
+            f"descriptor version {version} is not supported (this is {DESCRIPTOR_VERSION}); "
+            "convert the source model again",
         )
-    return extras

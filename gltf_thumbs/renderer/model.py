@@ -239,11 +239,11 @@ def _part(gltf: dict, reader: Accessors, name: str, prim: dict, world: np.ndarra
     faces = triangles(idx, prim.get("mode", 4))
     if len(faces) and faces.max() >= len(pos):
         raise InputError(reader.path, f"{name}: index out of range")
-    if len(faces) and len(pos) > 2 * len(faces) + 3:
-        # the primitive draws a few of many shared vertices (our files: one
-        # vertex accessor for every part of every LOD): keep only those
-        used, faces = np.unique(faces, return_inverse=True)
-        faces = faces.reshape(-1, 3).astype(np.uint32)
+    used, inverse = np.unique(faces, return_inverse=True)
+    if len(faces) and len(used) < len(pos):
+        # the primitive draws some of its accessor's vertices (our files: an
+        # accessor serves several parts, or every LOD of a part): keep those
+        faces = inverse.reshape(-1, 3).astype(np.uint32)
         pos = pos[used]
         normals = normals[used] if normals is not None else None
     if np.linalg.det(world[:3, :3]) < 0:
