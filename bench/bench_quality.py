@@ -8,7 +8,8 @@ metrics are in bench/_quality_metrics.py):
 silhouette IoU (14 orthographic views), Chamfer distance, worst human
 segment and the share of segments under 0.02 ("parts kept"), and the bytes
 of the LOD's own glb (``--split``). The same for: the paper preset, QEM and
-gltfpack at our triangle count and at our byte size, CoACD (a subset: about
+gltfpack at our triangle count and at our byte size (and at the bytes of
+the instanced --split file, ``ours-instanced``), CoACD (a subset: about
 13 s a run), one box and one cylinder per part. Alternatives' runs are cached
 under bench/_out/quality/cache (gltfpack, CoACD); delete it to rerun them.
 
@@ -23,6 +24,7 @@ import json
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -34,12 +36,17 @@ import _quality_metrics as qm  # noqa: E402
 
 from gltf_thumbs.stages.geometry import strip_to_triangles  # noqa: E402
 from gltf_thumbs.gltf.glb import glb_bytes  # noqa: E402
+from gltf_thumbs.gltf.instanced import instanced_glb_bytes  # noqa: E402
+from gltf_thumbs.renderer import load_model  # noqa: E402
 from gltf_thumbs.options import Options, with_preset  # noqa: E402
 from gltf_thumbs.pipeline import convert  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "_out" / "quality"
 LODS = (7, 20, 50)
 ALTS = [
+    "ours-instanced",
+    "qem@inst-bytes",
+    "gltfpack@inst-bytes",
     "ours-f32",
     "paper",
     "qem@tris",
@@ -85,6 +92,23 @@ def strip_to_triangles_all(geometry, budget):
     return np.vstack([strip_to_triangles(strip) for _, _, _, strip in geometry.lod(budget)])
 
 
+def instanced_lod(r, budget: int):
+    """(vertices, faces, bytes) of the instanced --split file of ``budget``, as our reader expands it."""
+    import tempfile
+
+    opts = replace(Options().instanced, enabled=True)
+    data = instanced_glb_bytes(r.descriptor, r.geometry.thumbnails, {}, opts, [budget],
+                               store_descriptor=False)  # fmt: skip
+    with tempfile.NamedTemporaryFile(suffix=".glb") as fh:
+        fh.write(data)
+        fh.flush()
+        parts = load_model(fh.name).lod(budget).parts
+    offsets = np.cumsum([0] + [len(p.positions) for p in parts[:-1]])
+    v = np.vstack([p.positions.astype(np.float64) for p in parts])
+    f = np.vstack([p.faces.astype(np.int64) + o for p, o in zip(parts, offsets)])
+    return v, f, len(data)
+
+
 def run_model(path: Path, seg_path: Path, coacd: bool, keep_masks: bool):
     src = trimesh.load(path, process=False)
     v, f = np.asarray(src.vertices), np.asarray(src.faces)
@@ -112,11 +136,14 @@ def run_model(path: Path, seg_path: Path, coacd: bool, keep_masks: bool):
         # the size of the --split file convert writes (quantized by default)
         targets[budget] = (len(strip_to_triangles_all(r.geometry, budget)),
                            len(glb_bytes(None, r.geometry, {}, [budget], quantize=True)))  # fmt: skip
+    inst = {b: instanced_lod(ours["default"], b) for b in LODS}
     # gltfpack runs are node processes: search the three LODs' sizes at once
     with ThreadPoolExecutor(3) as pool:
         gp_tris = {b: pool.submit(gp.run, targets[b][0]) for b in LODS}
         gp_bytes = {b: pool.submit(qa.at_bytes, gp.run, targets[b][1], targets[b][0], hi=len(f), steps=2)
                     for b in LODS}  # fmt: skip
+        gp_inst = {b: pool.submit(qa.at_bytes, gp.run, inst[b][2], targets[b][0], hi=len(f), steps=2)
+                   for b in LODS}  # fmt: skip
         for budget in LODS:
             for preset, method in (("default", "ours"), ("paper", "paper")):
                 r = ours[preset]
@@ -144,6 +171,13 @@ def run_model(path: Path, seg_path: Path, coacd: bool, keep_masks: bool):
             )
             add("gltfpack@tris", budget, *gp_tris[budget].result())
             add("gltfpack@bytes", budget, *gp_bytes[budget].result())
+            # the instanced --split file, and the others at its bytes
+            whole = instanced_glb_bytes(ours["default"].descriptor, ours["default"].geometry.thumbnails,
+                                        {}, replace(Options().instanced, enabled=True), settings={})  # fmt: skip
+            add("ours-instanced", budget, *inst[budget], {"glb_all": len(whole)})
+            add("qem@inst-bytes", budget,
+                *qa.at_bytes(lambda n: qa.qem(v, f, n), inst[budget][2], target_tris, hi=len(f)))  # fmt: skip
+            add("gltfpack@inst-bytes", budget, *gp_inst[budget].result())
     for budget in LODS:
         if coacd:
             add("coacd", budget, *qa.coacd_hulls(v, f, budget, OUT / "cache", key))
@@ -163,6 +197,7 @@ def table(rows: list[dict]) -> str:
     for budget in LODS:
         at = [r for r in rows if r["lod"] == budget]
         ours = {r["model"]: r for r in at if r["method"] == "ours"}
+        inst = {r["model"]: r for r in at if r["method"] == "ours-instanced"}
         out.append(f"\n### LOD {budget}\n")
         out.append(
             "| method | models | silhouette IoU | Chamfer | worst part | parts kept | KB | triangles "
@@ -175,11 +210,12 @@ def table(rows: list[dict]) -> str:
                 continue
             mean = {k: float(np.nanmean([r[k] for r in rs])) for k in
                     ("iou", "chamfer", "worst_part", "parts_kept", "bytes", "triangles")}  # fmt: skip
-            if method in ("ours", "ours-f32"):
+            if method in ("ours", "ours-f32", "ours-instanced"):
                 beat = "| - | - | - |"
-            else:
-                b_iou = [ours[r["model"]]["iou"] > r["iou"] for r in rs]
-                b_wp = [ours[r["model"]]["worst_part"] < r["worst_part"] for r in rs]
+            else:  # the @inst-bytes rows against the instanced file, the others against ours
+                me = inst if method.endswith("@inst-bytes") else ours
+                b_iou = [me[r["model"]]["iou"] > r["iou"] for r in rs]
+                b_wp = [me[r["model"]]["worst_part"] < r["worst_part"] for r in rs]
                 both = [a and b for a, b in zip(b_iou, b_wp)]
                 beat = f"| {np.mean(b_iou):.0%} | {np.mean(b_wp):.0%} | {np.mean(both):.0%} |"
             out.append(
@@ -196,7 +232,8 @@ def table(rows: list[dict]) -> str:
         )
 
     out.append(f"\nWhole glb (3 LODs + both descriptors, as convert writes it), median: ours {whole('ours'):.1f} KB, "
-               f"--no-quantize {whole('ours-f32'):.1f} KB, paper preset {whole('paper'):.1f} KB.")  # fmt: skip
+               f"--no-quantize {whole('ours-f32'):.1f} KB, paper preset {whole('paper'):.1f} KB, "
+               f"instanced (--instanced's OUT.instanced.glb) {whole('ours-instanced'):.1f} KB.")  # fmt: skip
     return "\n".join(out)
 
 
@@ -222,7 +259,7 @@ def plot(rows: list[dict], path: Path) -> None:
                     )
             if pts:
                 x, y = zip(*pts)
-                ax.plot(x, y, "o-", label=method, lw=2.5 if method == "ours" else 1.2)
+                ax.plot(x, y, "o-", label=method, lw=2.5 if method.startswith("ours") else 1.2)
         sweep = [[r for r in rows if r["method"] == "qem sweep" and r.get("n") == n] for n in SWEEP]
         sweep = [
             (np.mean([r["bytes"] for r in rs]) / 1024, np.nanmean([r[metric] for r in rs]))

@@ -183,8 +183,11 @@ class InstancedOptions:
     # a LOD of n d-cylinders uses at most ceil(n / per_class) of the tapers
     per_class: int = 12
     nseg: int = 12  # segments around every unit frustum
-    rotation_bits: int = 16  # normalized short quaternions (8 = byte)
-    # grow the radii so each ring's polygon has its ellipse's area
+    # normalized byte quaternions (16 = short: IoU within 0.001, 4 bytes more each)
+    rotation_bits: int = 8
+    # grow the radii so each ring's polygon has its ellipse's area, as the
+    # baked tube does (off: IoU +0.003/+0.004 at LOD 20/50, -0.004 at LOD 7,
+    # and further from the baked file's silhouette)
     area_rings: bool = True
 
 

@@ -33,12 +33,14 @@ import numpy as np
 from .. import __version__
 from ..options import EXTRAS_KEY, InstancedOptions
 from ..stages.geometry import _strip as tube_strip
+from ..stages.geometry import ring_x
 from ..types import PartsDescriptor, Thumbnail
 from .codec import Blob, encode_parts, encode_thumbnail
 from .container import pack_glb
 from .glb import part_colour
 
 EXTENSION = "EXT_mesh_gpu_instancing"
+TILT_ASPECT = 2.0  # the axis follows the centre line when length >= this x the larger radius
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 BYTE, UBYTE, SHORT, FLOAT = 5120, 5121, 5122, 5126
 
@@ -77,11 +79,15 @@ def fit_instances(
     for c in thumbnail.cylinders:
         part = descriptor.parts[c.part]
         sl = slice(c.first, c.last + 1)
-        xa, xb = part.x0 + c.first * part.dx, part.x0 + (c.last + 1) * part.dx
+        # between the d-cylinder's rings, as in the baked tube (neighbours share
+        # their end slice; the part's ends reach its extent)
+        xa, xb = ring_x(part, np.array([c.first, c.last]))
+        if xb - xa <= 0:  # a one-slice d-cylinder: its own slab
+            xa, xb = part.x0 + c.first * part.dx, part.x0 + (c.last + 1) * part.dx
         u = (part.slice_x()[sl] - xa) / (xb - xa)
-        centres = part.centers[sl]
+        centres, radii = part.centers[sl], part.radii[sl]
         slope, icpt = np.polyfit(u, centres, 1) if len(u) > 1 else (np.zeros(2), centres[0])
-        fits.append(_fit_profiles(u, part.radii[sl] * grow, tapers))
+        fits.append(_fit_profiles(u, radii * grow, tapers))
         geo.append((part, xa, xb, slope, icpt))
     classes = _choose_classes(np.array([[f[0] for f in fc] for fc in fits]).reshape(len(fits), -1),
                               -(-len(fits) // max(options.per_class, 1)))  # fmt: skip
@@ -93,7 +99,7 @@ def fit_instances(
         # the axis follows the centre line only where the frustum is longer than
         # wide: TRS cannot shear, and a short wide one tilted (a table top's end)
         # swings its rim far out
-        tilt = slope if xb - xa >= 2 * max(ab) else np.zeros(2)
+        tilt = slope if xb - xa >= TILT_ASPECT * max(ab) else np.zeros(2)
         axis = np.array([xb - xa, tilt[0], tilt[1]])  # PCA frame, from xa to xb
         e0 = axis / np.linalg.norm(axis) * (1 if wide_first else -1)
         e1 = np.array([0.0, 1.0, 0.0]) - e0[1] * e0
@@ -173,8 +179,9 @@ def instanced_glb_bytes(
 ) -> bytes:
     """The instanced glb of ``thumbnails`` (all, or ``budgets``) and the descriptors.
 
-    ``store_descriptor`` False leaves the parts descriptor out (the
-    ``--split`` files); it is still needed to fit the frustums.
+    ``store_descriptor`` False leaves both descriptors out (the ``--split``
+    files: 0.4-0.9 KB of a 2-7 KB file); the parts descriptor is still
+    needed to fit the frustums.
     """
     thumbs = sorted((t for t in thumbnails if budgets is None or t.budget in budgets),
                     key=lambda t: t.budget)  # fmt: skip
@@ -212,9 +219,10 @@ def instanced_glb_bytes(
             gltf["nodes"].append(
                 {"mesh": mesh_of[k], "extensions": {EXTENSION: {"attributes": attributes}}}
             )
-        gltf["scenes"].append(
-            {"name": t.name, "nodes": roots, "extras": {EXTRAS_KEY: encode_thumbnail(t, blob)}}
-        )
+        scene = {"name": t.name, "nodes": roots}
+        if store_descriptor:  # a --split file is for display: its scene name gives the budget
+            scene["extras"] = {EXTRAS_KEY: encode_thumbnail(t, blob)}
+        gltf["scenes"].append(scene)
     # the instance data goes last; its bufferView was reserved above
     while len(blob.data) % 4:
         blob.data.append(0)

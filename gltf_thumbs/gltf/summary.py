@@ -13,6 +13,7 @@ instance attributes count as geometry; ``instances`` is 0 in baked files).
 from __future__ import annotations
 
 import os
+import re
 
 import numpy as np
 
@@ -31,15 +32,18 @@ def summary(path: str | os.PathLike) -> dict:
     for i, scene in enumerate(gltf.get("scenes", [])):
         budget = ((scene.get("extras") or {}).get(EXTRAS_KEY) or {}).get("budget")
         t = by_budget.get(budget)
+        geometry = _scene_geometry(contents, scene)
+        if budget is None and (m := re.fullmatch(r"lod(\d+)", scene.get("name", ""))):
+            budget = int(m.group(1))  # an instanced --split file has no descriptors
         lods.append(
             {
                 "name": scene.get("name", f"scene{i}"),
                 "budget": budget,
-                "cylinders": len(t.cylinders) if t else None,
+                "cylinders": len(t.cylinders) if t else (geometry["instances"] or None),
                 "parts_kept": list(t.parts_kept) if t else [],
                 "parts_dropped": list(t.parts_dropped) if t else [],
                 "error": t.error if t else float("nan"),
-                **_scene_geometry(contents, scene),
+                **geometry,
             }
         )
     default = gltf.get("scene")
