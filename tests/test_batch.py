@@ -23,10 +23,10 @@ import pytest
 from helpers import assert_valid, corpus_or_skip, elliptic_cylinder, write_obj
 
 from gltf_thumbs.batch import coordinator as batch
+from gltf_thumbs.batch.index import Index, Row
 from gltf_thumbs.batch.worker import _STAGE_HOOKS, convert_job
 from gltf_thumbs.errors import InputError
 from gltf_thumbs.gltf.glb import read_glb
-from gltf_thumbs.batch.index import Index
 from gltf_thumbs.options import Options
 
 TESTS = Path(__file__).resolve().parent
@@ -89,8 +89,8 @@ def test_extensions_are_the_formats_load_reads():
                                   ("50, 7,7", True, 8, "1,0,0", "paper", True),
                                   ("3", False, 3, "0.2,0.3,0.5", None, False)])  # fmt: skip
 def test_batch_options_equal_cli_options(args):
-    from gltf_thumbs.cli.batch import build_options
     from gltf_thumbs.cli.app import build_options as cli_build
+    from gltf_thumbs.cli.batch import build_options
 
     assert build_options(*args) == cli_build(*args)
 
@@ -99,8 +99,8 @@ def test_batch_options_equal_cli_options(args):
                                   ("70000", False, 12, None), ("7", False, 2, None),
                                   ("7", False, 12, "1,2"), ("7", False, None, None, "nope")])  # fmt: skip
 def test_batch_options_refuse_what_cli_refuses(args):
-    from gltf_thumbs.cli.batch import build_options
     from gltf_thumbs.cli.app import build_options as cli_build
+    from gltf_thumbs.cli.batch import build_options
 
     with pytest.raises(InputError) as ours:
         build_options(*args)
@@ -120,6 +120,72 @@ def test_settings_roundtrip_and_hash():
     assert batch.settings_hash(d) != batch.settings_hash(
         batch.settings_dict(Options(lods=(5, 10)), False)
     )
+
+
+# ---- the incremental skip rule -----------------------------------------------------
+
+
+def _row(**changes) -> Row:
+    values = dict(id=1, source="m.obj", source_bytes=8, source_mtime_ns=5, source_sha256="abc",
+                  settings="s1", status="done", glb="m.glb", error_kind=None)  # fmt: skip
+    return Row(**{**values, **changes})
+
+
+def test_skip_rule_done_needs_same_source_settings_and_its_glb(tmp_path):
+    (tmp_path / "m.glb").write_bytes(b"glb")
+    assert batch.skip_rule(_row(), "abc", "s1", tmp_path) == "done"
+    assert batch.skip_rule(_row(), "abd", "s1", tmp_path) is None  # other content
+    assert batch.skip_rule(_row(), "abc", "s2", tmp_path) is None  # other settings
+    assert batch.skip_rule(_row(glb=None), "abc", "s1", tmp_path) is None
+    (tmp_path / "m.glb").unlink()  # the output was deleted: convert again
+    assert batch.skip_rule(_row(), "abc", "s1", tmp_path) is None
+
+
+@pytest.mark.parametrize("kind,final", [("input", True), ("timeout", True), ("memory", True),
+                                        ("crash", False), ("bug", False), ("render", False)])  # fmt: skip
+def test_skip_rule_failures_a_rerun_would_repeat(tmp_path, kind, final):
+    old = _row(status="failed", glb=None, error_kind=kind)
+    assert batch.skip_rule(old, "abc", "s1", tmp_path) == ("failed" if final else None)
+    assert batch.skip_rule(old, "abc", "s1", tmp_path, retry_failed=True) is None
+    assert batch.skip_rule(old, "abd", "s1", tmp_path) is None  # the source changed
+    assert batch.skip_rule(old, "abc", "s2", tmp_path) is None  # the settings changed
+
+
+def test_plan_reads_a_source_again_only_when_its_stat_changed(tmp_path):
+    src, out = tmp_path / "src", tmp_path / "out"
+    src.mkdir(), out.mkdir()
+    model = src / "m.obj"
+    model.write_text("v 0 0 0\n")
+    (out / "m.glb").write_bytes(b"glb")
+    root, sources = batch.discover(src, out)
+    settings = batch.settings_dict(Options(), False)
+    digest = batch.settings_hash(settings)
+    st = model.stat()
+    with Index(out) as index:
+        index.add_settings(digest, settings)
+        run = index.start_run("batch", str(root), digest, "local", 1, 1)
+        index.record(run, {"source": "m.obj", "source_path": str(model), "source_bytes": st.st_size,
+                           "source_mtime_ns": st.st_mtime_ns, "settings": digest, "status": "done",
+                           "source_sha256": batch.file_sha256(model), "glb": "m.glb"}, {}, [], [])  # fmt: skip
+
+        def plan(force=False, rehash=False):
+            summary = batch.Summary(total=1)
+            jobs = batch._plan_batch(index, sources, out, settings, False, summary, force, False,
+                                     rehash)  # fmt: skip
+            return [p["source"] for p, _ in jobs], summary.skipped
+
+        assert plan() == ([], 1)
+        assert plan(force=True) == ([str(model)], 0)
+        # other bytes of the same size under the same mtime: not read, unless rehash
+        model.write_text("v 1 0 0\n")
+        os.utime(model, ns=(st.st_atime_ns, st.st_mtime_ns))
+        assert plan() == ([], 1)
+        assert plan(rehash=True) == ([str(model)], 0)
+        # the old bytes, touched: read again, the same hash, skipped; the new stat is kept
+        model.write_text("v 0 0 0\n")
+        os.utime(model, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+        assert plan() == ([], 1)
+        assert index.rows()["m.obj"].source_mtime_ns == st.st_mtime_ns + 10**9
 
 
 def test_discover_folder_and_list(tmp_path, library):
@@ -288,6 +354,7 @@ def faulty_job(payload: dict) -> dict:
     name = Path(payload["source"]).stem
     if name == "hang":
         from gltf_thumbs import pipeline
+
         pipeline.load_mesh(payload["source"])  # reports stage 'load' to the parent, then hangs
         time.sleep(3600)
     if name == "crash":

@@ -4,49 +4,28 @@
 (recursively, by the extensions ``load`` reads) or listed in a text file
 (one path a line, ``#`` comments, relative to the list's folder) into
 ``out``, mirroring the source tree: ``SRC/sub/model.obj`` becomes
-``OUT/sub/model.glb`` (``model.lod7.glb`` ... with split, and renders in
-``OUT/sub/model.render/`` with render). Two sources that would map to one
-output (``a.obj`` and ``a.off``) keep their extension: ``a.obj.glb``.
+``OUT/sub/model.glb`` (``model.lod7.glb`` ... with split, renders in
+``OUT/sub/model.render/``). Two sources that would map to one output
+(``a.obj`` and ``a.off``) keep their extension: ``a.obj.glb``.
 ``run_relod(out, options)`` regenerates the LODs of a converted library from
-its stored glbs. The index (``index.py``) records everything.
+its stored glbs. Both plan their jobs, then share one execution path
+(``_execute``): engine, run row, results stored as they come. The index
+(``index.py``) records everything.
 
-Incremental key: a model is skipped when its row is ``done`` (its glb still
-exists) or failed for a reason a rerun would repeat (``FINAL_FAILURES``), with the same source SHA-256 and the same settings
-hash (``settings_hash``: every option, the render flag and the gltf-thumbs
-version). ``--retry-failed`` redoes failed ones, ``--force`` everything.
-
-Design:
-- Hashing: the source's size and mtime_ns are stored with its hash; a file
-  whose stat did not change is not read again (as git and make do), a file
-  whose stat changed is hashed and only converted if its content changed.
-  ``--rehash`` reads everything. Measured over the corpus (54 models,
-  43 MB): walking the tree 17 ms, stat 0.4 ms, hashing everything 125 ms;
-  a studio library is TBs, where only the stat check keeps a no-op run cheap.
-- Options travel to workers as the plain dict that is hashed (``settings``),
-  rebuilt there by ``options_from_dict``: a worker with an older or newer
-  gltf-thumbs (a cluster mid-upgrade) fills options it lacks with its
-  defaults instead of failing on a pickled dataclass of another shape.
-- A run that has nothing to do imports neither NumPy nor trimesh nor Dask
-  and starts no worker: discovery, stat and one SQLite read (this is why
-  batch_cli parses --lods itself: ``pipeline.parse_lods`` would import every
-  stage, 1.1 s). Measured on the corpus with 2 workers: first run 32.4 s,
-  second run 0.36 s wall (1.1%), most of it the interpreter and typer.
-- Order: models are converted largest file first, so a big model does not
-  start last and leave the other workers idle at the end.
-- Crash safety: the coordinator writes each file through a temp file and a
-  rename, then commits the model's row (one transaction per model), then
-  deletes files the previous row listed that the new one does not. Temp
-  files of a killed run (``.NAME.*.tmp``) are removed at the start of the
-  next. A lock file (``OUT/.gltf-thumbs.lock``, flock) refuses a second
-  batch on the same folder.
+Incremental key (``skip_rule``): a model is skipped when its row has the same
+source SHA-256 and settings hash (``settings.settings_hash``: every option,
+the render flag, the version) and is ``done`` with its glb still there, or
+failed for a reason a rerun would repeat (``FINAL_FAILURES``) unless
+``retry_failed``. A source whose size and mtime did not change is not read
+again. Measurements and design notes: docs/decisions/batch.md.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import fcntl
 import hashlib
-import json
 import os
 import re
 import shutil
@@ -55,11 +34,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .. import __version__
 from ..errors import InputError
-from .index import FILENAME, Index
+from .index import FILENAME, Index, Row, file_kind
+from .settings import options_from_dict, settings_dict, settings_hash
 
-# the formats load.py reads (tests check this equals load.FORMATS); kept here so a
+__all__ = ["discover", "file_sha256", "options_from_dict", "run_batch", "run_relod",
+           "settings_dict", "settings_hash", "skip_rule"]  # fmt: skip
+
+# the formats stages/load.py reads (tests check this equals load.FORMATS); kept here so a
 # run with nothing to do does not import trimesh
 EXTENSIONS = (".obj", ".off", ".ply", ".stl", ".glb", ".gltf", ".3mf", ".dae")
 LOCK = ".gltf-thumbs.lock"
@@ -140,46 +122,6 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-# ---- settings ----------------------------------------------------------------------
-
-
-def settings_dict(options, render: bool) -> dict:
-    return {
-        "gltf_thumbs": __version__,
-        "options": dataclasses.asdict(options),
-        "render": bool(render),
-    }
-
-
-def settings_hash(settings: dict) -> str:
-    text = json.dumps(settings, sort_keys=True, default=list)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def options_from_dict(d: dict):
-    """The inverse of ``dataclasses.asdict`` for ``Options`` (lists become tuples)."""
-    from ..options import Options
-
-    def build(cls, values):
-        kwargs = {}
-        names = {f.name: f for f in dataclasses.fields(cls)}
-        for k, v in values.items():
-            if k not in names:
-                continue  # an option that no longer exists
-            f = names[k]
-            default = (
-                f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
-            )
-            if dataclasses.is_dataclass(default):
-                v = build(type(default), v)
-            elif isinstance(v, list):
-                v = tuple(v)
-            kwargs[k] = v
-        return cls(**kwargs)
-
-    return build(Options, d)
-
-
 # ---- the coordinator ---------------------------------------------------------------
 
 
@@ -212,12 +154,11 @@ def _store(
 ) -> int:
     """Write a finished model's files, then commit its row; returns bytes written."""
     from ..gltf.glb import write_atomic
-    from .worker import _file_kind
 
     files = record.pop("files", {}) if record["status"] == "done" else {}
     for rel, data in files.items():
         write_atomic(out / rel, data)
-    listed = [(rel, _file_kind(rel), len(data)) for rel, data in files.items()]
+    listed = [(rel, file_kind(rel), len(data)) for rel, data in files.items()]
     keys = ("status", "error", "error_kind", "glb", "glb_bytes", "faces", "vertices", "parts",
             "seconds", "worker")  # fmt: skip
     model = {**row, **{k: record[k] for k in keys if k in record}}
@@ -248,6 +189,116 @@ def _store(
     return sum(len(d) for d in files.values())
 
 
+# ---- planning: what to run -----------------------------------------------------------
+
+
+def skip_rule(old: Row, sha: str, digest: str, out: Path, retry_failed: bool = False) -> str | None:
+    """Why a model with row ``old`` and source hash ``sha`` is skipped under
+    settings ``digest``: "done", "failed", or None (convert it)."""
+    if sha != old.source_sha256 or old.settings != digest:
+        return None
+    if old.status == "done" and old.glb and (out / old.glb).is_file():
+        return "done"
+    if old.error_kind in FINAL_FAILURES and not retry_failed:
+        return "failed"
+    return None
+
+
+def _plan_batch(index: Index, sources: list[Source], out: Path, settings: dict, render: bool,
+                summary: Summary, force: bool, retry_failed: bool, rehash: bool) -> list:  # fmt: skip
+    """(payload, row) per model to convert; counts the skipped ones in ``summary``."""
+    digest = settings_hash(settings)
+    rows = index.rows()
+    summary.gone = len(set(rows) - {s.rel for s in sources})
+    jobs, restat = [], []
+    for s in sources:
+        st = s.path.stat() if s.path.is_file() else None
+        old = rows.get(s.rel)
+        row = {"source": s.rel, "source_path": str(s.path), "settings": digest,
+               "source_bytes": st.st_size if st else None,
+               "source_mtime_ns": st.st_mtime_ns if st else None}  # fmt: skip
+        if old is not None and st is not None and not force:
+            same_stat = (old.source_bytes, old.source_mtime_ns) == (st.st_size, st.st_mtime_ns)
+            sha = old.source_sha256 if same_stat and not rehash else file_sha256(s.path)
+            if sha == old.source_sha256 and not same_stat:
+                restat.append((st.st_size, st.st_mtime_ns, s.rel))  # touched, not changed
+            why = skip_rule(old, sha, digest, out, retry_failed)
+            if why is not None:
+                summary.skipped += 1
+                summary.skipped_failed += why == "failed"
+                continue
+        payload = {"source": str(s.path), "base": s.base, "options": settings["options"],
+                   "render": render}  # fmt: skip
+        jobs.append((payload, row))
+    index.update_stats(restat)
+    jobs.sort(key=lambda j: -(j[1]["source_bytes"] or 0))  # largest first
+    return jobs
+
+
+def _plan_relod(index: Index, out: Path, options, render: bool | None) -> tuple[list, dict]:
+    """(payload, row) per done model, and the new settings by hash (see ``run_relod``)."""
+    jobs, new_settings = [], {}
+    sources = index.source_columns()
+    for r in (r for r in index.rows().values() if r.status == "done"):
+        old = index.settings_json(r.settings) or {"options": {}, "render": False}
+        merged = dataclasses.replace(options_from_dict(old["options"]), lods=options.lods,
+                                     approximate=options.approximate, geometry=options.geometry,
+                                     write=options.write)  # fmt: skip
+        rend = old.get("render", False) if render is None else render
+        settings = settings_dict(merged, rend)
+        digest = settings_hash(settings)
+        new_settings[digest] = settings
+        payload = {"glb": str(out / r.glb), "base": r.glb[: -len(".glb")],
+                   "options": settings["options"], "render": rend}  # fmt: skip
+        # relod keeps each row's source columns
+        jobs.append((payload, {**sources[r.source], "source": r.source, "settings": digest}))
+    return jobs, new_settings
+
+
+# ---- execution: one path for batch and relod -----------------------------------------
+
+
+@dataclass(frozen=True)
+class _Run:
+    """What ``_execute`` needs besides the jobs: the run row and the engine."""
+
+    command: str  # "batch" or "relod"
+    source_root: str | None
+    digest: str | None
+    spec: str  # "module:function" of the job
+    workers: int
+    scheduler: str | None
+    time_limit: float | None
+    memory_limit: int | None
+    keep_stages: bool = False  # relod: a failed model keeps its old row
+
+
+def _execute(out: Path, index: Index, run: _Run, jobs: list, settings: dict[str, dict],
+             summary: Summary, t_start: float, on_plan, on_result) -> None:  # fmt: skip
+    """Run ``jobs`` on an engine, storing each result as it comes; fills ``summary``."""
+    from .engines import make_engine
+    from .worker import DEFAULT_MEMORY_LIMIT, DEFAULT_TIME_LIMIT
+
+    if on_plan:
+        on_plan(summary.total, len(jobs))
+    if jobs:
+        for digest, s in settings.items():
+            index.add_settings(digest, s)
+        engine = make_engine(run.workers, run.scheduler, run.time_limit or DEFAULT_TIME_LIMIT,
+                             DEFAULT_MEMORY_LIMIT if run.memory_limit is None else run.memory_limit)  # fmt: skip
+        row = index.start_run(run.command, run.source_root, run.digest, engine.name,
+                              engine.workers, summary.total)  # fmt: skip
+        try:
+            _drive(out, index, row, engine, run.spec, jobs, summary, on_result, run.keep_stages)
+        finally:
+            if hasattr(engine, "close"):
+                engine.close()
+            summary.seconds = time.perf_counter() - t_start
+            index.finish_run(row, summary.converted, summary.skipped, summary.failed,
+                             summary.seconds, summary.interrupted)  # fmt: skip
+    summary.library_bytes = index.totals()["bytes"]
+
+
 def _drive(out: Path, index: Index, run: int, engine, spec: str, jobs: list[tuple[dict, dict]],
            summary: Summary, on_result: Callable | None, keep_stages: bool = False) -> None:  # fmt: skip
     t0 = time.perf_counter()
@@ -268,6 +319,25 @@ def _drive(out: Path, index: Index, run: int, engine, spec: str, jobs: list[tupl
         summary.seconds += time.perf_counter() - t0
 
 
+@contextlib.contextmanager
+def _locked(out: Path, remove_if_new: bool = False):
+    """Hold OUT's lock; with ``remove_if_new``, an InputError removes an OUT made here."""
+    existed = out.exists()
+    lock = _Lock(out)
+    try:
+        yield
+    except InputError:  # e.g. no scheduler: leave nothing behind in a new folder
+        if remove_if_new and not existed:
+            lock.release()
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    finally:
+        lock.release()
+
+
+# ---- the entry points ------------------------------------------------------------------
+
+
 def run_batch(src, out, options=None, *, render: bool = False, workers: int = 1,
               scheduler: str | None = None, time_limit: float | None = None,
               memory_limit: int | None = None, force: bool = False, retry_failed: bool = False,
@@ -280,80 +350,22 @@ def run_batch(src, out, options=None, *, render: bool = False, workers: int = 1,
     job : "module:function" run per model in the workers (tests use their own)
     """
     from ..options import Options
-    from .engines import make_engine
-    from .worker import CONVERT_JOB, DEFAULT_MEMORY_LIMIT, DEFAULT_TIME_LIMIT
+    from .worker import CONVERT_JOB
 
     options = options or Options()
     out = Path(out)
     t_start = time.perf_counter()
     root, sources = discover(src, out)
-    existed = out.exists()
-    lock = _Lock(out)
-    try:
+    with _locked(out, remove_if_new=True), Index(out) as index:
         _clean_temp(out)
         settings = settings_dict(options, render)
         digest = settings_hash(settings)
-        with Index(out) as index:
-            rows = index.rows()
-            summary = Summary(total=len(sources))
-            summary.gone = len(set(rows) - {s.rel for s in sources})
-            jobs, restat = [], []
-            for s in sources:
-                st = s.path.stat() if s.path.is_file() else None
-                old = rows.get(s.rel)
-                row = {"source": s.rel, "source_path": str(s.path), "settings": digest,
-                       "source_bytes": st.st_size if st else None,
-                       "source_mtime_ns": st.st_mtime_ns if st else None}  # fmt: skip
-                if old is not None and st is not None and not force:
-                    same_stat = (old.source_bytes, old.source_mtime_ns) == (
-                        st.st_size,
-                        st.st_mtime_ns,
-                    )
-                    sha = old.source_sha256 if same_stat and not rehash else file_sha256(s.path)
-                    fresh = sha == old.source_sha256 and old.settings == digest
-                    if sha == old.source_sha256 and not same_stat:
-                        restat.append((st.st_size, st.st_mtime_ns, s.rel))  # touched, not changed
-                    if fresh and old.status == "done" and old.glb and (out / old.glb).is_file():
-                        summary.skipped += 1
-                        continue
-                    if fresh and old.error_kind in FINAL_FAILURES and not retry_failed:
-                        summary.skipped += 1
-                        summary.skipped_failed += 1
-                        continue
-                payload = {
-                    "source": str(s.path),
-                    "base": s.base,
-                    "options": settings["options"],
-                    "render": render,
-                }
-                jobs.append((payload, row))
-            index.update_stats(restat)
-            jobs.sort(key=lambda j: -(j[1]["source_bytes"] or 0))  # largest first
-            if on_plan:
-                on_plan(len(sources), len(jobs))
-            if jobs:
-                index.add_settings(digest, settings)
-                engine = make_engine(workers, scheduler, time_limit or DEFAULT_TIME_LIMIT,
-                                     DEFAULT_MEMORY_LIMIT if memory_limit is None else memory_limit)  # fmt: skip
-                run = index.start_run(
-                    "batch", str(root), digest, engine.name, engine.workers, len(sources)
-                )
-                try:
-                    _drive(out, index, run, engine, job or CONVERT_JOB, jobs, summary, on_result)
-                finally:
-                    if hasattr(engine, "close"):
-                        engine.close()
-                    summary.seconds = time.perf_counter() - t_start
-                    index.finish_run(run, summary.converted, summary.skipped, summary.failed,
-                                     summary.seconds, summary.interrupted)  # fmt: skip
-            summary.library_bytes = index.totals()["bytes"]
-    except InputError:  # e.g. no scheduler: leave nothing behind in a new folder
-        if not existed:
-            lock.release()
-            shutil.rmtree(out, ignore_errors=True)
-        raise
-    finally:
-        lock.release()
+        summary = Summary(total=len(sources))
+        jobs = _plan_batch(index, sources, out, settings, render, summary, force, retry_failed,
+                           rehash)  # fmt: skip
+        run = _Run("batch", str(root), digest, job or CONVERT_JOB, workers, scheduler, time_limit,
+                   memory_limit)  # fmt: skip
+        _execute(out, index, run, jobs, {digest: settings}, summary, t_start, on_plan, on_result)
     summary.seconds = time.perf_counter() - t_start
     return summary
 
@@ -370,81 +382,17 @@ def run_relod(out, options, *, workers: int = 1, scheduler: str | None = None,
     one a ``batch`` with the same options would compute, and that batch skips.
     render None: re-render the models that were rendered.
     """
-    from .engines import make_engine
-    from .worker import DEFAULT_MEMORY_LIMIT, DEFAULT_TIME_LIMIT, RELOD_JOB
+    from .worker import RELOD_JOB
 
     out = Path(out)
     if not (out / FILENAME).is_file():
         raise InputError(out, f"has no {FILENAME}: not a library written by `gltf-thumbs batch`")
     t_start = time.perf_counter()
-    lock = _Lock(out)
-    try:
-        with Index(out) as index:
-            rows = [r for r in index.rows().values() if r.status == "done"]
-            summary = Summary(total=len(rows))
-            jobs, new_settings = [], {}
-            for r in rows:
-                old = index.settings_json(r.settings) or {"options": {}, "render": False}
-                stored = options_from_dict(old["options"])
-                merged = dataclasses.replace(stored, lods=options.lods, approximate=options.approximate,
-                                             geometry=options.geometry, write=options.write)  # fmt: skip
-                rend = old.get("render", False) if render is None else render
-                settings = settings_dict(merged, rend)
-                digest = settings_hash(settings)
-                new_settings[digest] = settings
-                base = r.glb[: -len(".glb")]
-                payload = {
-                    "glb": str(out / r.glb),
-                    "base": base,
-                    "options": settings["options"],
-                    "render": rend,
-                }
-                jobs.append((payload, {"source": r.source, "settings": digest}))
-            if on_plan:
-                on_plan(len(rows), len(jobs))
-            if jobs:
-                for digest, settings in new_settings.items():
-                    index.add_settings(digest, settings)
-                # relod keeps each row's source columns: fill them from the current row
-                full = {r["source"]: r for r in _source_columns(index)}
-                for _, row in jobs:
-                    row.update({k: v for k, v in full[row["source"]].items() if k not in row})
-                engine = make_engine(workers, scheduler, time_limit or DEFAULT_TIME_LIMIT,
-                                     DEFAULT_MEMORY_LIMIT if memory_limit is None else memory_limit)  # fmt: skip
-                run = index.start_run("relod", None, None, engine.name, engine.workers, len(rows))
-                try:
-                    _drive(
-                        out,
-                        index,
-                        run,
-                        engine,
-                        RELOD_JOB,
-                        jobs,
-                        summary,
-                        on_result,
-                        keep_stages=True,
-                    )
-                finally:
-                    if hasattr(engine, "close"):
-                        engine.close()
-                    summary.seconds = time.perf_counter() - t_start
-                    index.finish_run(run, summary.converted, 0, summary.failed, summary.seconds,
-                                     summary.interrupted)  # fmt: skip
-            summary.library_bytes = index.totals()["bytes"]
-    finally:
-        lock.release()
+    with _locked(out), Index(out) as index:
+        jobs, new_settings = _plan_relod(index, out, options, render)
+        summary = Summary(total=len(jobs))
+        run = _Run("relod", None, None, RELOD_JOB, workers, scheduler, time_limit, memory_limit,
+                   keep_stages=True)  # fmt: skip
+        _execute(out, index, run, jobs, new_settings, summary, t_start, on_plan, on_result)
     summary.seconds = time.perf_counter() - t_start
     return summary
-
-
-def _source_columns(index: Index) -> list[dict]:
-    cols = (
-        "source",
-        "source_path",
-        "source_bytes",
-        "source_mtime_ns",
-        "source_sha256",
-        "faces",
-        "vertices",
-    )
-    return [dict(zip(cols, r)) for r in index.db.execute(f"SELECT {', '.join(cols)} FROM models")]

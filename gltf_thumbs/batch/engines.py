@@ -1,23 +1,12 @@
 """Where batch jobs run: a local pool of worker processes, or a Dask cluster.
 
-Both engines drive ``batch_worker.Child`` processes (see that module for the
-time and memory limits) and yield ``(index, record)`` as models finish.
-
-Design:
-- Local engine: one thread per child in the parent; threads only wait on
-  pipes. Dask engine: ``client.map`` over the payloads; each Dask worker
-  thread drives its own persistent child with the same limits, so a hostile
-  model fails alone there too. Largest sources are submitted first (longest
-  processing time first balances the pool best). Measured with
-  bench/bench_batch.py --repeat 5 (38 Princeton models, median): 1 local
-  worker 8.55 s, 2 local workers 4.98 s (1.72x), loopback Dask with 2
-  workers 5.79 s (1.48x): the cluster engine costs ~0.8 s a batch here
-  (client, scheduler round trips, cold children in the Dask workers).
-- On a cluster the workers read each source from its absolute path, so the
-  library must be mounted at the same path on every worker (a studio NAS);
-  outputs travel back as bytes (~30-60 KB a glb, ~1 MB with renders), so
-  OUT needs to exist only where ``batch`` runs. A worker that cannot read
-  a source records ``cannot read: ...`` for that model.
+Both engines drive ``worker.Child`` processes (see that module for the time
+and memory limits) and yield ``(index, record)`` as models finish. Local:
+one thread per child in the parent, waiting on pipes. Dask: one task per
+model; each Dask worker thread drives its own persistent child with the same
+limits, so a hostile model fails alone there too. On a cluster the sources
+must be mounted at the same path on every worker; outputs travel back as
+bytes. Measurements: docs/decisions/batch.md.
 """
 
 from __future__ import annotations

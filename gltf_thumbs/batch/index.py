@@ -3,39 +3,17 @@
 It is what a gallery or an asset system reads to know what is in a converted
 library: per model its source, content hash, status, error, timings per
 stage, sizes, parts and d-cylinders per LOD and every file written. The full
-schema with example queries is in docs/index-schema.md; in short (schema 1):
-
-    meta(key PRIMARY KEY, value)            schema_version, created_by
-    settings(hash PRIMARY KEY, json)        every Options a row was made with
-    runs(id PRIMARY KEY, command, started, finished, source_root, settings,
-         engine, workers, total, converted, skipped, failed, seconds, status)
-    models(id PRIMARY KEY, source UNIQUE, source_path, source_bytes,
-           source_mtime_ns, source_sha256, settings, status, error,
-           error_kind, glb, glb_bytes, faces, vertices, parts, seconds,
-           worker, run, updated)
-    stage_times(model, stage, seconds)       PRIMARY KEY (model, stage)
-    lods(model, budget, cylinders, parts_shown, parts_dropped, error)
-    files(model, path, kind, bytes)          PRIMARY KEY (model, path)
+schema with example queries is in docs/index-schema.md (schema 1: tables
+meta, settings, runs, models, stage_times, lods, files).
 
 Paths in ``models.source`` are relative to the batch's source root and in
 ``models.glb`` / ``files.path`` relative to the folder holding the index,
 always with ``/``; so a library can be moved or served as it is.
 
-Design:
-- One writer: only the coordinating process (``batch.run_batch``) writes, so
-  workers on other machines never touch SQLite (which must not be shared
-  over NFS). Workers return bytes; the coordinator writes files, then rows.
-- Durability: WAL journal, one transaction per finished model, committed only
-  after that model's files are renamed into place. A ``kill -9`` of the batch
-  loses at most the models still in flight; a row marked ``done`` always has
-  its files. ``synchronous=NORMAL`` (WAL) survives a crash of the process;
-  after a power cut the last commits may roll back, which only means those
-  models are converted again. Measured: a commit per model (row, stages,
-  LODs, files) costs 0.5 ms here, against 0.3-6 s to convert a model, so
-  batching commits was rejected.
-- Rows are written when a model finishes (``done`` or ``failed``); a model in
-  flight has no row (or its previous one), so an interrupted run leaves no
-  state to repair: the next run simply does what has no matching ``done`` row.
+One writer: only the coordinating process writes (workers return bytes), one
+WAL transaction per finished model, committed after its files are renamed
+into place; a model in flight has no row (or its previous one), so an
+interrupted run leaves nothing to repair (docs/decisions/batch.md).
 """
 
 from __future__ import annotations
@@ -136,6 +114,19 @@ class Row:
     error_kind: str | None
 
 
+def file_kind(rel: str) -> str:
+    """The ``files.kind`` of an output file, from its OUT-relative path."""
+    name = rel.rsplit("/", 1)[-1]
+    if "/" in rel and ".render/" in rel:
+        if name.startswith("frame_"):
+            return "frame"
+        return {"poster.png": "poster", "contact.png": "contact", "compare.png": "compare"}.get(
+            name, "animation" if name.startswith("turntable.") else "render"
+        )
+    kind = "split" if ".lod" in name else "glb"
+    return f"instanced-{kind}" if ".instanced." in name else kind
+
+
 class Index:
     """The index of one output folder. Use as a context manager."""
 
@@ -200,6 +191,13 @@ class Index:
 
     def files(self, model_id: int) -> list[str]:
         return [r[0] for r in self.db.execute("SELECT path FROM files WHERE model=?", (model_id,))]
+
+    def source_columns(self) -> dict[str, dict]:
+        """Per source: the columns that describe the source (``relod`` keeps them)."""
+        cols = ("source", "source_path", "source_bytes", "source_mtime_ns", "source_sha256",
+                "faces", "vertices")  # fmt: skip
+        rows = self.db.execute(f"SELECT {', '.join(cols)} FROM models")
+        return {r[0]: dict(zip(cols, r)) for r in rows}
 
     def snapshot(self) -> dict[str, dict]:
         """Per source: the row's stable content (no times, run ids or workers).

@@ -4,38 +4,15 @@ A job is a function ``job(payload: dict) -> dict`` (``convert_job``,
 ``relod_job``) that runs in a *child process* and returns a record: status,
 error, stage timings, LOD counts and the bytes of every file it made, named
 relative to the output folder. Jobs never write into the output folder; the
-coordinator (``batch.run_batch``) does, so a worker can be on another machine
-and the SQLite index has one writer.
+coordinator does, so a worker can be on another machine and the SQLite
+index has one writer.
 
-Design:
-- Fault isolation needs a process: a stage that hangs inside NumPy or a C
-  extension cannot be interrupted from a thread. Each ``Child`` is a
-  ``python -m gltf_thumbs.batch_worker`` subprocess talking length-prefixed
-  pickles over its stdin/stdout. The parent waits for a result with a
-  deadline; past the per-model time limit it SIGKILLs the child, records
-  "timed out after N s in stage S" and starts a fresh child for the next
-  model. A child that dies (segfault, OOM killer) is recorded as a crash with
-  its signal and last stderr line, and replaced.
-- Memory: each child sets ``RLIMIT_AS`` (default 4 GiB), so a huge model
-  raises MemoryError inside that child (recorded as ``memory``) instead of
-  taking the machine down; after a MemoryError the child exits and is
-  replaced, as its heap may be fragmented. Children run BLAS/OpenMP with one
-  thread (the pool is the parallelism) and ask the kernel to kill them if
-  the parent dies (PR_SET_PDEATHSIG), so a killed batch leaves no orphans,
-  and exit after 10 min without work (a Dask worker keeps its child from one
-  batch to the next; an idle cluster should not hold that memory).
-- Subprocesses rather than ``multiprocessing``: Dask worker processes are
-  daemonic and may not start multiprocessing children, and one mechanism
-  then serves both engines. A child costs one interpreter start plus the
-  imports (measured 2.7-3.2 s on this loaded machine, trimesh included),
-  paid once per worker (and after each kill), never by a run that has
-  nothing to convert. Pickles over pipes cost nothing next to that.
-- The stage in which a model hung is known because the child wraps the
-  stage functions the pipeline driver calls (``pipeline.load_mesh`` ...)
-  with a one-message notifier; a renamed stage only makes the message
-  less precise.
-- Engines (where the children run: a local pool or a Dask cluster) are in
-  batch_engines.py.
+Each ``Child`` is a ``python -m gltf_thumbs.batch.worker`` subprocess talking
+length-prefixed pickles over its stdin/stdout, with an address-space limit
+(``RLIMIT_AS``); past the time limit the parent kills it and starts a fresh
+one. The child wraps the stage functions of the pipeline driver with a
+one-message notifier, so a timeout names the stage it hung in. Why processes,
+and what a child costs: docs/decisions/batch.md.
 """
 
 from __future__ import annotations
@@ -77,18 +54,6 @@ def failure(kind: str, reason: str, **extra) -> dict:
 
 
 # ---- jobs (run inside a child) ----------------------------------------------------
-
-
-def _file_kind(rel: str) -> str:
-    name = rel.rsplit("/", 1)[-1]
-    if "/" in rel and ".render/" in rel:
-        if name.startswith("frame_"):
-            return "frame"
-        return {"poster.png": "poster", "contact.png": "contact", "compare.png": "compare"}.get(
-            name, "animation" if name.startswith("turntable.") else "render"
-        )
-    kind = "split" if ".lod" in name else "glb"
-    return f"instanced-{kind}" if ".instanced." in name else kind
 
 
 def _collect(tmp: Path, base: str) -> dict[str, bytes]:
@@ -154,7 +119,7 @@ def convert_job(payload: dict) -> dict:
     import hashlib
 
     from ..pipeline import convert
-    from .coordinator import options_from_dict
+    from .settings import options_from_dict
 
     source = payload["source"]
     options = options_from_dict(payload["options"])
@@ -172,7 +137,7 @@ def convert_job(payload: dict) -> dict:
 def relod_job(payload: dict) -> dict:
     """payload: glb (absolute path of the stored glb), base, options, render."""
     from ..pipeline import regenerate
-    from .coordinator import options_from_dict
+    from .settings import options_from_dict
 
     options = options_from_dict(payload["options"])
     record = _run_stages(
@@ -223,7 +188,7 @@ def _child_main(memory_limit: int) -> None:
     inp = os.fdopen(os.dup(0), "rb")
     from .. import pipeline  # imported once per child, before the first model
 
-    try:  # load.py imports trimesh on first use: not on the first model's clock
+    try:  # stages/load.py imports trimesh on first use: not on the first model's clock
         import trimesh  # noqa: F401
     except ImportError:
         pass
