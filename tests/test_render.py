@@ -1,4 +1,4 @@
-"""Unit tests of the headless renderer (gltf_thumbs/render*.py): loading every
+"""Unit tests of the headless renderer (gltf_thumbs/renderer/): loading every
 LOD scene of a glb, framing, the API's arrays, the 2D fallbacks, the CLI and
 the backend errors. Golden-image comparisons are in test_golden.py."""
 
@@ -36,7 +36,7 @@ def test_load_every_lod_scene(glb):
 
 
 def test_trimesh_reads_only_the_default_scene(glb):
-    """Why render_load parses the glb itself: trimesh's scene graph places only
+    """Why renderer/model.py parses the glb itself: trimesh's scene graph places only
     the default scene's nodes (its geometry dict holds every mesh, unplaced)."""
     import trimesh
 
@@ -78,6 +78,7 @@ def test_node_transforms():
     np.testing.assert_array_equal(_node_matrix({"matrix": col})[0], [0, 4, 8, 12])
 
 
+@pytest.mark.gl
 def test_render_api_arrays(glb):
     import gltf_thumbs
 
@@ -93,11 +94,11 @@ def test_render_api_arrays(glb):
     assert rgba[0, 0, 3] == 0 and rgba[..., 3].max() == 255
 
 
+@pytest.mark.gl
 def test_framing_is_shared_and_fills_the_image(glb):
     """Every LOD gets the same camera (the box from the extras); the box stays
     inside the image at every azimuth and fills most of it at some."""
-    from gltf_thumbs.renderer import RenderOptions, render_model
-    from gltf_thumbs.renderer import load_model
+    from gltf_thumbs.renderer import RenderOptions, load_model, render_model
 
     model = load_model(glb)
     opts = RenderOptions(size=96, frames=8)
@@ -115,12 +116,12 @@ def test_framing_is_shared_and_fills_the_image(glb):
         assert (a & b).sum() / (a | b).sum() > 0.7
 
 
+@pytest.mark.gl
 def test_source_uses_the_thumbnail_framing(tmp_path):
     """A source model rendered with the glb's bounds lines up with its thumbnail."""
     from dataclasses import replace
 
-    from gltf_thumbs.renderer import RenderOptions, render_model
-    from gltf_thumbs.renderer import load_model
+    from gltf_thumbs.renderer import RenderOptions, load_model, render_model
 
     src = tmp_path / "quad.obj"
     rm.write_obj(src, *rm.quadruped_source())
@@ -152,6 +153,7 @@ def test_poster_prefers_more_parts_then_silhouette():
     assert poster_score(frames[1]) == pytest.approx(5 + 0.2 + 4 * 25 / 10000)
 
 
+@pytest.mark.gl
 def test_fallbacks_from_one_call(glb, tmp_path):
     from PIL import Image
 
@@ -178,6 +180,7 @@ def test_fallbacks_from_one_call(glb, tmp_path):
     assert Image.open(gif.animation).n_frames == 4
 
 
+@pytest.mark.gl
 def test_cli(glb, tmp_path):
     from typer.testing import CliRunner
 
@@ -201,6 +204,7 @@ def test_cli(glb, tmp_path):
 
 def test_backend_errors_say_what_to_install(monkeypatch):
     from gltf_thumbs.renderer import backend as render_backend
+
     with pytest.raises(render_backend.BackendError, match="unknown backend"):
         render_backend.choose("vulkan")
     monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
@@ -213,6 +217,8 @@ def test_backend_errors_say_what_to_install(monkeypatch):
     not (CORPUS / "misc" / "teapot.obj").exists(),
     reason=f"corpus not found at {CORPUS} (set GLTF_THUMBS_CORPUS)",
 )
+@pytest.mark.gl
+@pytest.mark.corpus
 def test_corpus_source_open_mesh():
     """An open source model (the teapot) renders, its inside too (double-sided)."""
     import gltf_thumbs
@@ -221,6 +227,7 @@ def test_corpus_source_open_mesh():
     assert (im.min(axis=2) < 230).mean() > 0.1
 
 
+@pytest.mark.gl
 def test_quantized_glb_renders_like_the_float_one(tmp_path):
     """KHR_mesh_quantization (int16 positions, int8 normals, dequantized by the
     LOD root node's TRS) reads back to the same triangles and the same pixels."""

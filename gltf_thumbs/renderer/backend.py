@@ -1,26 +1,15 @@
 """OpenGL backend for the headless renderer: OSMesa by default, EGL on request.
 
 PyOpenGL picks its platform once, from ``PYOPENGL_PLATFORM``, when ``OpenGL``
-is first imported, so the backend is chosen once per process:
-
-- ``"osmesa"`` (default): Debian's ``libosmesa6`` (Mesa llvmpipe, CPU only).
-  pyrender draws into OSMesa's own buffer (no framebuffer objects, so no
-  MSAA): the renderer supersamples instead (see render.py).
-- ``"egl"``: Mesa's EGL (``libegl1`` + ``libegl-mesa0``), which also runs on
-  llvmpipe with no GPU; with a GPU it uses it.
-- ``"auto"``: the platform already in ``PYOPENGL_PLATFORM`` if it is one of the
-  two, else OSMesa when its library is found, else EGL.
-
-A machine with neither library, or pyrender's pinned PyOpenGL 3.1.0 (whose
-OSMesa binding lacks ``OSMesaCreateContextAttribs``), gets a ``BackendError``
-that says what to install. Measured on the 2-core build machine (llvmpipe,
-LLVM 15), pyrender on OSMesa spent ~6 ms per draw call, against ~1 ms on
-EGL: its shader cache keys programs by ``OpenGL.contextdata.getContext()``,
-which under OSMesa returns a new pointer object on every call, so every draw
-compiled its shaders again (and leaked them). ``_StableProgramCache`` keys by
-shader names and defines only (one cache per renderer, and one renderer per
-context, so that is safe): a 50-part frame went from 290 ms to a few ms. The
-renderer also merges the parts of a LOD into one lit draw call.
+is first imported, so the backend is chosen once per process: ``"osmesa"``
+(Debian's libosmesa6, Mesa llvmpipe, no framebuffer objects), ``"egl"``
+(libegl1 + libegl-mesa0, llvmpipe without a GPU, the GPU with one), or
+``"auto"`` (the platform already in ``PYOPENGL_PLATFORM``, else OSMesa when
+found, else EGL). A machine with neither, or pyrender's pinned PyOpenGL 3.1.0,
+gets a ``BackendError`` that says what to install. ``_StableProgramCache``
+keys pyrender's shader programs by shader names and defines, not by the
+context pointer (new on every call under OSMesa, so every draw compiled its
+shaders again): docs/decisions/renderer.md has the timings.
 """
 
 from __future__ import annotations

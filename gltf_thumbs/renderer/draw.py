@@ -1,44 +1,19 @@
-"""Headless renders of glb thumbnails and source models (pyrender on OSMesa/EGL).
+"""Rendering of one LOD: camera, lights, outlines, supersampling (pyrender).
 
-Public entry point: ``render(path, lod=None, frames=12, size=256, ...)`` returns
-a turntable as a list of (size, size, 3) uint8 arrays (RGBA (size, size, 4)
-with ``background="transparent"``). ``poster(path)`` returns the poster image,
-``write_fallbacks(path, out_dir)`` writes every 2D fallback (render_2d.py). ``render_views`` is the lower level: any
-list of ``View`` of one ``RenderLod``, returning ``Frame`` objects that also
-carry a per-pixel part index (for the poster measure in render_2d.py).
+``render_views(lod, bounds, views, opts)`` renders any list of ``View`` of one
+``RenderLod`` and returns ``Frame`` objects: the image ((size, size, 3) uint8,
+RGBA with a transparent background) and a per-pixel part index (the poster
+measure in fallbacks.py uses it). ``render_model`` is the turntable of a
+loaded model; ``gltf_thumbs.render`` (renderer/__init__.py) the one call.
 
-Decisions (measured on the 2-core build machine, llvmpipe):
-
-- Vertical axis: the source's +Y (glTF's up) by default; ``up="+z"`` (or
-  -z, +/-x, -y) for sources modelled Z-up: the converter keeps the source's
-  frame, and corpus models differ (PSB's human 1.off lies along Z, its
-  octopus spreads in the XY plane). No automatic guess: a wrong guess
-  would silently change every golden image. The turntable turns the camera
-  around the vertical line through the centre of the framing box; frame k is
-  at azimuth ``azimuth + 360 k / frames`` (azimuth 0 looks from +Z, the glTF
-  front, toward -Z). Lights turn with the camera, so every frame is lit alike.
-- Framing: a perspective camera (30 deg field of view) at one distance for
-  every frame, every LOD and the source: the smallest distance at which all 8
-  corners of the framing box (the source bounds from the glb extras) stay
-  inside the image, with a 4% margin, over 72 azimuths at the given elevation.
-  It depends only on the box and the elevation, so LODs and source compare
-  pixel for pixel. Fitting the box, not the geometry, can leave empty space
-  for a diagonal model; per-LOD fitting was rejected because the LODs would
-  then not line up.
-- One draw call per LOD: all parts are merged into one primitive with a
-  per-vertex colour. OSMesa spends ~6 ms per lit draw call (EGL ~1 ms), so a
-  50-part thumbnail took 290 ms a frame drawn part by part and ~8 ms merged.
-- Antialiasing by supersampling (default 2x2, box-filtered): OSMesa in
-  pyrender has no framebuffer objects, hence no MSAA. The same path runs on
-  EGL (where pyrender adds 4x MSAA, which also blends the part-index image at
-  part edges, so outlines come out a little heavier): the two backends differ
-  in ~1% of the pixels, all in 1-2 px edge rims (tests/test_golden.py).
-- Readability at 128-256 px: parts keep their glb colour (the converter gives
-  each part its own, the same in every LOD); a key light from the upper left,
-  a fill light from the right and ambient light shade the cylinders; and a
-  dark outline is drawn where the visible part changes or the depth jumps
-  (from a second, unlit pass of the same triangles coloured by part index,
-  one draw call), so two touching parts of similar colour still read as two.
+Method: a perspective camera at one distance for every frame, every LOD and
+the source (the smallest at which the source's bounding box fits the image
+at every azimuth), turning around the model's vertical axis (+Y, or ``up``)
+with the lights turning along; all parts of a LOD merged into one lit draw
+call with per-vertex colours; a second, unlit pass coloured by part index,
+from which a dark outline is drawn where the visible part changes or the
+depth jumps; 2x2 supersampling, box-filtered (OSMesa has no MSAA). Why each,
+with the timings: docs/decisions/renderer.md.
 """
 
 from __future__ import annotations

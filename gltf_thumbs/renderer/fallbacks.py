@@ -6,16 +6,11 @@ camera), and writes the frames, a poster, a contact sheet, an animated
 turntable and (with ``compare``) a side-by-side image.
 
 Poster measure: among the turntable frames of the shown LOD, the view with the
-largest ``visible parts + silhouette share``, where a part counts as visible
-when it covers at least 0.1% of the image (at least 4 pixels), and the
-silhouette share is the fraction of the image the model covers (< 1). So a
-view that shows one more part always wins, and among views that show as many
-parts the one with the largest silhouette wins (for a quadruped: a three-
-quarter view that shows all four legs rather than a side view that hides two).
-A source model is one part, so its poster is its largest silhouette. The
-frames are rendered anyway, so choosing costs no extra render. Rejected:
-sampling extra elevations (doubles the cost; the default 20 deg already
-shows the tops of parts).
+largest ``visible parts + silhouette share`` (a part is visible when it covers
+at least 0.1% of the image, at least 4 pixels): a view that shows one more
+part always wins, and among views that show as many parts the largest
+silhouette wins. The frames are rendered anyway, so choosing costs no extra
+render (docs/decisions/renderer.md).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 /* gltf-thumbs gallery.js: a grid of turnable thumbnails on one WebGL context.
  *
  * A classic script after vendor/three.bundle.js and view.js; reads the
- * manifest that gallery.py embeds (<script type="application/json"
+ * manifest that gallery/page.py embeds (<script type="application/json"
  * id="gt-manifest">) and sets window.GTGallery (its state is what the tests
  * and bench/bench_gallery.py read).
  *
@@ -17,7 +17,7 @@
  *   each cell is drawn there and copied (drawImage) into the cell's own 2D
  *   canvas, which then scrolls with the page like an image. Only dirty cells
  *   are drawn in either (a drag redraws one cell). See bench_gallery's table
- *   for the times and memory of both; "blit" was kept (header of gallery.py).
+ *   for the times and memory of both; "blit" was kept (docs/decisions/gallery.md).
  * - "worker" (default where OffscreenCanvas and Worker exist): the "blit"
  *   drawing, moved into a dedicated Worker (web/worker.js; started from a
  *   blob URL of web/worker-src.js, a string of view.js + glview.js +
@@ -34,7 +34,7 @@
  *   The worker draws with plain WebGL 2 (web/glview.js: our glb layout and
  *   three.js' MeshStandardMaterial look, checked pixel by pixel against
  *   three.js by tests/test_gallery.py) instead of three.js (?renderer=three:
- *   web/worker-three-src.js, 650 KB): see the header of gallery.py for the
+ *   web/worker-three-src.js, 650 KB): see docs/decisions/gallery.md for the
  *   bench. What a trace of the page showed (bench/profile_gallery.py, 100
  *   models in a 1984 x 2900 window): the page's main thread is mostly idle
  *   once the cells are built; the bottleneck is the GPU process, which on
@@ -64,7 +64,7 @@
  *   been drawn, and stays when WebGL is missing or a model fails to load.
  * - Turnable before WebGL is up: each model has a 2D turntable strip (the
  *   renderer's frames of its default LOD side by side, one WebP that
- *   gallery.py writes; manifest "sprite"). A drag before the model's 3D view
+ *   gallery/page.py writes; manifest "sprite"). A drag before the model's 3D view
  *   is ready (or without WebGL) turns through those frames, on the cell's 2D
  *   canvas: frame k shows azimuth sprite.azimuth + 360 k / frames, the
  *   nearest one to the cell's azimuth, the 3D view's convention. 2D turns

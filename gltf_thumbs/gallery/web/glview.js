@@ -36,7 +36,7 @@
  * worker as a string and the worker has to compile; its renderer queries
  * dozens of GL parameters and extensions and compiles a 1,000-line program
  * before the first frame, each a round trip to the GPU process. This file
- * is ~15 KB and compiles a 60-line program (bench numbers: gallery.py).
+ * is ~15 KB and compiles a 60-line program (bench numbers: docs/decisions/gallery.md).
  */
 (function (global) {
   "use strict";

@@ -3,7 +3,7 @@
  * A classic script (no ES module: Chromium refuses modules from file://), on
  * top of vendor/three.bundle.js (window.GT3). It sets window.GTView.
  *
- * The numbers and formulas are those of gltf_thumbs/render.py, so a view here
+ * The numbers and formulas are those of gltf_thumbs/renderer/draw.py, so a view here
  * matches a pyrender frame of the same azimuth and elevation (checked by
  * tests/test_viewers.py against pyrender within a stated tolerance):
  * - +Y up; azimuth 0 looks from +Z toward -Z; camera basis right/up/back;
@@ -15,7 +15,7 @@
  *   the view axis, turning with the camera; ambient 0.35 (pyrender adds
  *   ambient x albedo, three.js ambient x albedo / pi, hence the factor pi);
  * - every part's glb base colour with roughness 0.75, metalness 0, double
- *   sided (pyrender's material in render.py), sRGB output, no tone mapping.
+ *   sided (pyrender's material in renderer/draw.py), sRGB output, no tone mapping.
  * - like the renderer, each LOD is drawn as one mesh: GLTFLoader's parts (its
  *   strips already turned into triangle lists) are merged, with node
  *   transforms applied and each part's colour as a vertex colour, under one
@@ -81,7 +81,7 @@
     return new Promise((resolve, reject) => new T.GLTFLoader().parse(buffer, "", resolve, reject));
   }
 
-  /** One model: every LOD scene of a parsed glb, a camera and lights (render.py's). */
+  /** One model: every LOD scene of a parsed glb, a camera and lights (renderer/draw.py's). */
   class ThumbView {
     constructor(gltf, opts) {
       this.opts = Object.assign({}, DEFAULTS, opts || {});

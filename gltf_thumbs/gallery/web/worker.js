@@ -1,7 +1,7 @@
 /* gltf-thumbs worker.js: the gallery's 3D views, drawn off the main thread.
  *
  * Runs in a dedicated Worker made from a blob URL (file:// pages cannot start
- * a worker from a file, nor can the worker importScripts one): gallery.py
+ * a worker from a file, nor can the worker importScripts one): gallery/page.py
  * writes web/worker-src.js, which holds view.js + glview.js + this file as
  * one string (plain WebGL 2, the default), and web/worker-three-src.js with
  * vendor/three.bundle.js + view.js + this file (three.js, ?renderer=three);
