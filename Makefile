@@ -6,7 +6,7 @@ SETUP_STAMP := $(VENV)/.setup-done
 CORPUS ?= ../shared/corpus
 export PYOPENGL_PLATFORM ?= osmesa
 
-.PHONY: help setup demo test lint format bench clean
+.PHONY: help setup demo test test-quick lint format bench clean
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  %-16s %s\n", $$1, $$2}'
@@ -26,6 +26,9 @@ demo: setup ## convert the bundled example figure and render it into out/
 
 test: setup ## the whole test suite (validator, renderer and golden images included)
 	$(PY) -m pytest -q
+
+test-quick: setup ## the unit tests alone: no browser, OpenGL, corpus or slow tests (markers in pyproject.toml)
+	$(PY) -m pytest -q -m "not browser and not gl and not corpus and not slow"
 
 lint: setup ## ruff lint and format check
 	$(VENV)/bin/ruff check gltf_thumbs tests bench

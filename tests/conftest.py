@@ -1,12 +1,10 @@
 import os
-import sys
 from pathlib import Path
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import pytest  # noqa: E402
-from helpers import figure, write_obj  # noqa: E402
+from helpers import figure, write_obj  # noqa: E402  (tests/ is on pytest's pythonpath)
 
 
 @pytest.fixture(scope="session")

@@ -39,8 +39,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
 GOLDEN = ROOT / "golden"
@@ -99,8 +97,7 @@ def build(case: Case, folder: Path) -> Path:
 
 def render_sheets(glb: Path, model=None) -> dict[str, np.ndarray]:
     """LOD name -> (SIZE, 4 * SIZE, 3) uint8, views side by side."""
-    from gltf_thumbs.renderer import render_model
-    from gltf_thumbs.renderer import load_model
+    from gltf_thumbs.renderer import load_model, render_model
 
     model = model or load_model(glb)
     return {
@@ -206,4 +203,7 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
+    # run as a script (make golden): tests/ is sys.path[0]; the tree's package wins over an
+    # installed one, so a `git archive` export renders what it holds
+    sys.path.insert(1, str(ROOT))
     raise SystemExit(main(sys.argv[1:]))

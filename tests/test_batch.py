@@ -209,6 +209,7 @@ def test_discover_folder_and_list(tmp_path, library):
 # ---- the batch ---------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_batch_index_and_incremental(tmp_path, library):
     out = tmp_path / "out"
     first = batch.run_batch(library, out, Options(), workers=2)
@@ -273,6 +274,7 @@ def test_batch_index_and_incremental(tmp_path, library):
     assert (fourth.converted, fourth.failed) == (7, 2)
 
 
+@pytest.mark.slow
 def test_cli_summary_exit_codes_and_list_file(tmp_path, library):
     out = tmp_path / "out"
     run = subprocess.run([*CLI, "batch", str(library), "-o", str(out), "-j", "2", "--lods", "5,15"],
@@ -306,6 +308,7 @@ def test_a_second_batch_on_the_same_folder_is_refused(tmp_path, library):
         lock.release()
 
 
+@pytest.mark.slow
 def test_kill_halfway_then_rerun_equals_an_uninterrupted_run(tmp_path, figure_obj):
     src = make_library(tmp_path / "src", n_good=10, figure=figure_obj)
     whole = tmp_path / "whole"
@@ -364,6 +367,7 @@ def faulty_job(payload: dict) -> dict:
     return convert_job(payload)
 
 
+@pytest.mark.slow
 def test_faults_stay_local(tmp_path, monkeypatch):
     src = tmp_path / "src"
     src.mkdir()
@@ -391,6 +395,8 @@ def test_faults_stay_local(tmp_path, monkeypatch):
     assert (again.skipped, again.skipped_failed, again.failed) == (5, 2, 1)
 
 
+@pytest.mark.slow
+@pytest.mark.gl
 def test_render_writes_fallbacks_next_to_the_glb(tmp_path):
     src = tmp_path / "src"
     (src / "sub").mkdir(parents=True)
@@ -419,6 +425,7 @@ def test_render_writes_fallbacks_next_to_the_glb(tmp_path):
     assert again.converted == 1 and not (out / "sub/cyl.render").exists()
 
 
+@pytest.mark.slow
 def test_a_real_conversion_over_the_time_limit_is_killed(tmp_path, figure_obj):
     src = tmp_path / "src"
     src.mkdir()
@@ -440,6 +447,7 @@ def test_a_real_conversion_over_the_time_limit_is_killed(tmp_path, figure_obj):
 # ---- relod -------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_relod_regenerates_the_library(tmp_path, library):
     out = tmp_path / "out"
     batch.run_batch(library, out, Options(), workers=2)
@@ -486,6 +494,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_dask_cluster_on_loopback(tmp_path, library):
     bindir = Path(sys.executable).parent
     port = _free_port()
@@ -539,6 +548,8 @@ def test_dask_cluster_on_loopback(tmp_path, library):
 # ---- the corpus --------------------------------------------------------------------
 
 
+@pytest.mark.slow
+@pytest.mark.corpus
 def test_corpus_sample_records_the_flat_model_as_failed(tmp_path):
     corpus = corpus_or_skip()
     listing = tmp_path / "list.txt"

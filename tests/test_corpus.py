@@ -12,6 +12,8 @@ from helpers import CORPUS, corpus_index, validate
 from gltf_thumbs.errors import InputError
 from gltf_thumbs.pipeline import convert
 
+pytestmark = [pytest.mark.corpus, pytest.mark.slow]
+
 # models that are truly unusable, and the reason they must give
 UNUSABLE = {"misc/woody.obj": "flat"}
 
@@ -39,6 +41,7 @@ def test_whole_corpus_converts_and_validates(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["misc/truck.obj", "misc/teapot.obj", "misc/ogre.obj"])
+@pytest.mark.gl
 def test_hard_models_render_their_pieces(name, tmp_path):
     path = CORPUS / name
     if not path.is_file():

@@ -2,9 +2,8 @@
 on the hard corpus models (skipped when ../shared/corpus is absent).
 
 The shapes are unions of spheres, capsules and tori, meshed from their signed
-distance with naive surface nets (one vertex per cell crossing the surface,
-one quad per grid edge crossing it), so each is one closed piece with its
-parts joined the way a modeller's would be.
+distance with naive surface nets (tests/meshes.py), so each is one closed
+piece with its parts joined the way a modeller's would be.
 """
 
 from __future__ import annotations
@@ -12,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from helpers import CORPUS  # ../shared/corpus or $GLTF_THUMBS_CORPUS
+from meshes import sd_capsule, sd_sphere, sd_torus_xz, surface_nets
 
 from gltf_thumbs.errors import InputError
 from gltf_thumbs.options import DecomposeOptions
@@ -20,93 +20,6 @@ from gltf_thumbs.types import Decomposition, Mesh
 
 # ---------------------------------------------------------------------------
 # shapes
-
-
-def sd_sphere(p, c, r):
-    return np.linalg.norm(p - np.asarray(c, float), axis=-1) - r
-
-
-def sd_capsule(p, a, b, r):
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    ab = b - a
-    t = np.clip(((p - a) @ ab) / (ab @ ab), 0, 1)
-    return np.linalg.norm(p - a - t[..., None] * ab, axis=-1) - r
-
-
-def sd_torus_xz(p, c, big, small):
-    """Torus in the x-z plane (a vertical ring seen from the front)."""
-    q = p - np.asarray(c, float)
-    ring = np.sqrt(q[..., 0] ** 2 + q[..., 2] ** 2) - big
-    return np.sqrt(ring**2 + q[..., 1] ** 2) - small
-
-
-def surface_nets(sdf_list, lo, hi, step):
-    """Closed triangle mesh of the union of the given SDFs (list of callables).
-
-    Returns (vertices, faces, owner) where owner (m,) is the index of the SDF
-    nearest to each face's centroid: the known part of the face.
-    """
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    n = np.ceil((hi - lo) / step).astype(int) + 1
-    axes = [lo[i] + step * np.arange(n[i]) for i in range(3)]
-    P = np.stack(np.meshgrid(*axes, indexing="ij"), -1)
-
-    def field(x):
-        return np.min([f(x) for f in sdf_list], axis=0)
-
-    F = field(P)
-    inside = F < 0
-    # cells with mixed corners get a vertex: mean of the edge crossings
-    cshape = tuple(n - 1)
-    acc = np.zeros(cshape + (3,))
-    cnt = np.zeros(cshape)
-    corners = [(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)]
-    edges = [(a, b) for a in range(8) for b in range(a + 1, 8)
-             if sum(x != y for x, y in zip(corners[a], corners[b])) == 1]  # fmt: skip
-    sl = lambda c: (slice(c[0], c[0] + n[0] - 1), slice(c[1], c[1] + n[1] - 1),  # noqa: E731
-                    slice(c[2], c[2] + n[2] - 1))  # fmt: skip
-    for a, b in edges:
-        fa, fb = F[sl(corners[a])], F[sl(corners[b])]
-        pa, pb = P[sl(corners[a])], P[sl(corners[b])]
-        x = (fa < 0) != (fb < 0)
-        t = np.where(x, fa / np.where(x, fa - fb, 1), 0)[..., None]
-        acc += np.where(x[..., None], pa + t * (pb - pa), 0)
-        cnt += x
-    has = cnt > 0
-    vid = -np.ones(cshape, int)
-    vid[has] = np.arange(has.sum())
-    verts = acc[has] / cnt[has][:, None]
-    quads = []
-    for ax in range(3):
-        o1, o2 = [d for d in range(3) if d != ax]
-        s0 = [slice(0, n[d]) for d in range(3)]
-        s0[ax] = slice(0, n[ax] - 1)
-        s1 = list(s0)
-        s1[ax] = slice(1, n[ax])
-        x = inside[tuple(s0)] != inside[tuple(s1)]
-        idx = np.argwhere(x)
-        keep = (
-            (idx[:, o1] > 0)
-            & (idx[:, o1] < n[o1] - 1)
-            & (idx[:, o2] > 0)
-            & (idx[:, o2] < n[o2] - 1)
-        )
-        idx = idx[keep]
-        flip = inside[tuple(idx.T)]
-        cells = []
-        for d1, d2 in ((0, 0), (1, 0), (1, 1), (0, 1)):
-            c = idx.copy()
-            c[:, o1] -= 1 - d1
-            c[:, o2] -= 1 - d2
-            cells.append(vid[tuple(c.T)])
-        q = np.stack(cells, 1)
-        q[flip] = q[flip][:, ::-1]
-        quads.append(q if ax != 1 else q[:, ::-1])
-    q = np.vstack(quads)
-    faces = np.vstack([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
-    cen = verts[faces].mean(axis=1)
-    owner = np.argmin([f(cen) for f in sdf_list], axis=0)
-    return verts, faces.astype(np.int64), owner
 
 
 def body_with_limbs():
@@ -495,6 +408,7 @@ def test_max_parts_caps_the_count():
     not CORPUS.exists(), reason=f"corpus not found at {CORPUS} (set GLTF_THUMBS_CORPUS)"
 )
 @pytest.mark.parametrize("name", ["truck.obj", "woody.obj", "teapot.obj", "ogre.obj", "beast.obj"])
+@pytest.mark.corpus
 def test_hard_corpus_models(name):
     import trimesh
 
@@ -512,6 +426,7 @@ def test_hard_corpus_models(name):
 @pytest.mark.skipif(
     not CORPUS.exists(), reason=f"corpus not found at {CORPUS} (set GLTF_THUMBS_CORPUS)"
 )
+@pytest.mark.corpus
 def test_psb_model_against_humans():
     """One benchmark model stays near the measured score (see bench_decompose.py)."""
     import trimesh

@@ -159,8 +159,7 @@ def _save(name: str, *images: np.ndarray) -> Path:
 
 
 def _pyrender_mask(glb: Path, lod: str, az: float, el: float, size: int) -> np.ndarray:
-    from gltf_thumbs.renderer import RenderOptions, View, render_views
-    from gltf_thumbs.renderer import load_model
+    from gltf_thumbs.renderer import RenderOptions, View, load_model, render_views
 
     model = load_model(glb)
     opts = dataclasses.replace(RenderOptions(), size=size)
@@ -168,6 +167,8 @@ def _pyrender_mask(glb: Path, lod: str, az: float, el: float, size: int) -> np.n
     return _mask(render_views(model.lod(lod), model.bounds, [View(az, el)], opts)[0].image)
 
 
+@pytest.mark.browser
+@pytest.mark.gl
 def test_gallery_loads_turns_and_switches_lod(library, browser):
     page, errors, dialogs = _open(browser, (library / "index.html").as_uri())
     manifest = _manifest(library / "index.html")
@@ -260,6 +261,8 @@ def test_gallery_loads_turns_and_switches_lod(library, browser):
     page.close()
 
 
+@pytest.mark.browser
+@pytest.mark.gl
 def test_names_with_markup_show_as_text(library, browser):
     html_text = (library / "index.html").read_text()
     assert XSS not in html_text  # not even inside the manifest's JSON
@@ -273,6 +276,8 @@ def test_names_with_markup_show_as_text(library, browser):
     page.close()
 
 
+@pytest.mark.browser
+@pytest.mark.gl
 def test_posters_stay_without_webgl(library, browser):
     page, errors, _ = _open(browser, (library / "index.html").as_uri() + "?nowebgl")
     st = page.evaluate("GTGallery.state")
@@ -285,6 +290,8 @@ def test_posters_stay_without_webgl(library, browser):
     page.close()
 
 
+@pytest.mark.browser
+@pytest.mark.gl
 def test_gallery_over_a_static_server(library, browser):
     handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(library))
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
@@ -301,6 +308,8 @@ def test_gallery_over_a_static_server(library, browser):
         server.server_close()
 
 
+@pytest.mark.browser
+@pytest.mark.gl
 def test_compact_page_shows_details_on_hover(library, browser):
     """``--compact``: one-line captions (shorter cells than the default page); a cell's LOD
     buttons, sizes and links show on hover, and its LOD buttons still switch what is drawn."""
@@ -361,6 +370,9 @@ def test_gallery_cli_bad_input(tmp_path):
     assert p.returncode == 2 and "must end in .html" in p.stderr
 
 
+@pytest.mark.browser
+@pytest.mark.gl
+@pytest.mark.slow
 def test_gallery_reads_a_batch_index(tmp_path, browser):
     from test_viewers import _table_obj
 
@@ -411,6 +423,8 @@ def _open_turnable(ctx, url: str):
     return page, errors
 
 
+@pytest.mark.browser
+@pytest.mark.gl
 def test_drag_turns_the_2d_strip_without_webgl(library, browser):
     manifest = _manifest(library / "index.html")
     m0 = manifest["models"][0]
@@ -464,6 +478,8 @@ def test_drag_turns_the_2d_strip_without_webgl(library, browser):
     page.close()
 
 
+@pytest.mark.browser
+@pytest.mark.gl
 def test_3d_takes_over_at_the_strip_angle(library, browser):
     # ?hold3d: WebGL is on but the models' 3D views wait for GTGallery.go3d()
     page, errors = _open_turnable(browser, (library / "index.html").as_uri() + "?hold3d")
@@ -512,6 +528,8 @@ def test_3d_takes_over_at_the_strip_angle(library, browser):
     page.close()
 
 
+@pytest.mark.browser
+@pytest.mark.gl
 def test_main_thread_drawing_still_works(library, browser):
     page, errors, _ = _open(browser, (library / "index.html").as_uri() + "?mode=blit")
     st = page.evaluate("GTGallery.state")
@@ -602,6 +620,8 @@ def _gl_vs_three(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float]:
     return iou, float(diff.mean()), float(np.percentile(diff, 95))
 
 
+@pytest.mark.browser
+@pytest.mark.gl
 def test_plain_webgl_matches_three(compare_models, browser, tmp_path):
     """glview.js (the worker's drawing) against view.js + three.js, same glb and view, 256 px.
 

@@ -31,7 +31,7 @@ import golden_cases as gc
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+pytestmark = [pytest.mark.gl, pytest.mark.filterwarnings("ignore::DeprecationWarning")]
 
 
 @pytest.fixture(scope="session")
@@ -81,8 +81,7 @@ def test_golden(built, case):
 
 def test_tiny_camera_turn_passes(built):
     """Every vertex moves on screen by a fraction of a pixel: the edge rim only."""
-    from gltf_thumbs.renderer import View, render_model
-    from gltf_thumbs.renderer import load_model
+    from gltf_thumbs.renderer import View, load_model, render_model
 
     model = load_model(built["figure"])
     for lod in model.lods:
@@ -101,13 +100,14 @@ def test_egl_render_passes(built, tmp_path):
         pytest.skip("libEGL not installed")
     out = tmp_path / "egl.npz"
     code = (
-        "import sys, numpy as np; from pathlib import Path; sys.path[:0] = sys.argv[2:4]; "
+        "import sys, numpy as np; from pathlib import Path; "
         "import golden_cases as gc; s = {}; "
         "[s.update({f'{Path(g).stem}_{k}': v for k, v in gc.render_sheets(Path(g)).items()}) "
-        "for g in sys.argv[4:]]; np.savez(sys.argv[1], **s)"
+        "for g in sys.argv[2:]]; np.savez(sys.argv[1], **s)"
     )
-    env = dict(os.environ, PYOPENGL_PLATFORM="egl")
-    args = [str(out), str(gc.ROOT), str(gc.ROOT / "tests"), *map(str, built.values())]
+    path = os.pathsep.join([str(gc.ROOT), str(gc.ROOT / "tests"), os.environ.get("PYTHONPATH", "")])
+    env = dict(os.environ, PYOPENGL_PLATFORM="egl", PYTHONPATH=path.rstrip(os.pathsep))
+    args = [str(out), *map(str, built.values())]
     subprocess.run([sys.executable, "-c", code, *args], check=True, env=env, timeout=180)
     sheets = np.load(out)
     assert len(sheets.files) == len(_golden_names())
@@ -200,11 +200,10 @@ def test_missing_cylinder_fails_converter(tmp_path):
     by more than the threshold) must fail; removals that change fewer pixels
     are d-cylinders hidden inside other parts. At least 90% must fail."""
     from gltf_thumbs.example import write_obj
-    from gltf_thumbs.stages.geometry import build_geometry
     from gltf_thumbs.gltf.glb import glb_bytes
     from gltf_thumbs.pipeline import convert, source_info
-    from gltf_thumbs.renderer import render_model
-    from gltf_thumbs.renderer import load_model
+    from gltf_thumbs.renderer import load_model, render_model
+    from gltf_thumbs.stages.geometry import build_geometry
 
     def sheet(glb: Path, lod: str) -> np.ndarray:
         frames = render_model(load_model(glb), lod, gc.options(), gc.views())

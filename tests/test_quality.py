@@ -2,15 +2,10 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
+import _quality_metrics as qm  # bench/ is on pytest's pythonpath
 import numpy as np
 import pytest
 import trimesh
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
-import _quality_metrics as qm  # noqa: E402
 
 
 def _sphere(radius=1.0, center=(0.0, 0.0, 0.0), subdivisions=4):

@@ -89,8 +89,8 @@ def _strip_free_copy(src: Path, dst: Path) -> Path:
     """``src`` with every triangle strip rewritten as a triangle list (pygltflib)."""
     import pygltflib as g
 
-    from gltf_thumbs.stages.geometry import strip_to_triangles
     from gltf_thumbs.gltf.glb import read_glb
+    from gltf_thumbs.stages.geometry import strip_to_triangles
 
     contents = read_glb(src, require_descriptor=False)
     gl = g.GLTF2().load_binary(str(src))
@@ -195,8 +195,7 @@ def _three_shots(browser, glb: Path, shots: list[tuple[str, float, float]]) -> d
 
 
 def _pyrender(glb: Path, lod: str, az: float, el: float):
-    from gltf_thumbs.renderer import RenderOptions, View, render_views
-    from gltf_thumbs.renderer import load_model
+    from gltf_thumbs.renderer import RenderOptions, View, load_model, render_views
 
     model = load_model(glb)
     opts = dataclasses.replace(RenderOptions(), size=SIZE, background="transparent")
@@ -238,6 +237,8 @@ def _save_failure(name: str, web: np.ndarray, py: np.ndarray) -> Path:
 
 
 @pytest.mark.parametrize("name", ["figure", "table"])
+@pytest.mark.browser
+@pytest.mark.gl
 def test_three_loads_every_lod_and_matches_pyrender(models, browser, name):
     from gltf_thumbs.gltf.summary import summary
 
@@ -263,6 +264,8 @@ def test_three_loads_every_lod_and_matches_pyrender(models, browser, name):
     print(f"\n{name}: " + "; ".join(report))
 
 
+@pytest.mark.browser
+@pytest.mark.gl
 def test_three_comparison_can_fail(models, browser):
     """Negative control: a view 30 deg off is out of tolerance."""
     glb = models["figure"]
@@ -271,6 +274,7 @@ def test_three_comparison_can_fail(models, browser):
     assert not m["ok"], m
 
 
+@pytest.mark.slow
 def test_vendored_three_is_the_pinned_npm_package(tmp_path):
     pinned = json.loads((ROOT / "tools" / "package.json").read_text())["dependencies"]["three"]
     bundle = WEB / "vendor" / "three.bundle.js"
@@ -318,6 +322,7 @@ def _f3d_render(paths: list[Path]) -> list[np.ndarray]:
 
 
 @pytest.mark.parametrize("name", ["figure", "table"])
+@pytest.mark.gl
 def test_f3d_renders_each_file_and_reads_strips(models, tmp_path, name):
     files = _files(models[name])
     assert len(files) == 4
