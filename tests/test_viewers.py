@@ -41,6 +41,9 @@ import numpy as np
 import pytest
 from helpers import ROOT, assert_valid
 
+# every test here converts the two models first and runs a viewer we did not write
+pytestmark = pytest.mark.slow
+
 FAILURES = ROOT / "tests" / "_failures"
 WEB = ROOT / "gltf_thumbs" / "gallery" / "web"
 IOU_MIN, MEAN_MAX, P95_MAX = 0.95, 8.0, 20.0
@@ -274,7 +277,6 @@ def test_three_comparison_can_fail(models, browser):
     assert not m["ok"], m
 
 
-@pytest.mark.slow
 def test_vendored_three_is_the_pinned_npm_package(tmp_path):
     pinned = json.loads((ROOT / "tools" / "package.json").read_text())["dependencies"]["three"]
     bundle = WEB / "vendor" / "three.bundle.js"

@@ -94,9 +94,7 @@ class DaskEngine:
         try:
             self.client = Client(scheduler, timeout=f"{connect_timeout}s", set_as_default=False)
         except (OSError, TimeoutError) as exc:
-            raise InputError(
-                "--scheduler", f"cannot reach the Dask scheduler {scheduler}: {exc}"
-            ) from None
+            raise InputError(scheduler, f"cannot reach the Dask scheduler: {exc}") from None
         info = self.client.scheduler_info()
         self.workers = sum(w.get("nthreads", 1) for w in info.get("workers", {}).values())
         self.time_limit = time_limit

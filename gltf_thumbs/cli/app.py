@@ -21,7 +21,7 @@ from .. import __version__
 from ..errors import InputError
 from ..options import Options
 from . import params
-from .params import build_options, check_preset, override, parse_weights  # noqa: F401 (API)
+from .params import build_options  # noqa: F401 (cli.app.build_options, as cli.batch has it)
 
 app = typer.Typer(
     add_completion=False,

@@ -420,18 +420,13 @@ void main() {
     lodNames() { return this.lods.map((l) => l.name); }
 
     setLod(name) {
-      const lod = this.lods.find((l) => l.name === name || String(l.budget) === String(name));
-      if (!lod) throw new Error("no LOD " + name);
+      const lod = V.findLod(this.lods, name);
       this.shown = lod;
       return lod.name;
     }
 
     setView(azimuth, elevation) {
-      this.azimuth = ((azimuth % 360) + 360) % 360;
-      this.elevation = Math.max(-89, Math.min(89, elevation));
-      const key = this.elevation.toFixed(3);
-      if (!this.distances.has(key)) this.distances.set(key, V.cameraDistance(this.bounds, this.elevation, this.opts));
-      this.distance = this.distances.get(key);
+      this.distance = V.aim(this, azimuth, elevation);
       const f = V.basis(this.azimuth, this.elevation), c = this.center, d = this.distance;
       this.frame = f;
       this.eye = new Float32Array([0, 1, 2].map((i) => c[i] + f.back[i] * d));

@@ -115,8 +115,7 @@
     lodNames() { return this.lods.map((l) => l.name); }
 
     setLod(name) {
-      const lod = this.lods.find((l) => l.name === name || String(l.budget) === String(name));
-      if (!lod) throw new Error("no LOD " + name);
+      const lod = findLod(this.lods, name);
       if (this.shown) this.scene.remove(this.shown.root);
       this.scene.add(lod.root);
       this.shown = lod;
@@ -124,11 +123,7 @@
     }
 
     setView(azimuth, elevation) {
-      this.azimuth = ((azimuth % 360) + 360) % 360;
-      this.elevation = Math.max(-89, Math.min(89, elevation));
-      const key = this.elevation.toFixed(3);
-      if (!this.distances.has(key)) this.distances.set(key, cameraDistance(this.bounds, this.elevation, this.opts));
-      const d = this.distances.get(key);
+      const d = aim(this, azimuth, elevation);
       const { right, up, back } = basis(this.azimuth, this.elevation);
       const v = (a) => new T.Vector3(a[0], a[1], a[2]);
       const cam = this.camera;
@@ -257,5 +252,22 @@
     return out.buffer;
   }
 
-  global.GTView = { DEFAULTS, basis, cameraDistance, makeRenderer, parseGlb, ThumbView, base64ToBuffer, revision: T ? T.REVISION : null };
+  /** The LOD of ``lods`` named ``name`` ("lod20") or of budget ``name`` (20). */
+  function findLod(lods, name) {
+    const lod = lods.find((l) => l.name === name || String(l.budget) === String(name));
+    if (!lod) throw new Error("no LOD " + name);
+    return lod;
+  }
+
+  /** Set ``view.azimuth`` (0-360) and ``view.elevation`` (clamped to +-89 deg); returns the
+   *  camera distance of that elevation, kept in ``view.distances`` (ThumbView and GLView). */
+  function aim(view, azimuth, elevation) {
+    view.azimuth = ((azimuth % 360) + 360) % 360;
+    view.elevation = Math.max(-89, Math.min(89, elevation));
+    const key = view.elevation.toFixed(3);
+    if (!view.distances.has(key)) view.distances.set(key, cameraDistance(view.bounds, view.elevation, view.opts));
+    return view.distances.get(key);
+  }
+
+  global.GTView = { DEFAULTS, basis, cameraDistance, findLod, aim, makeRenderer, parseGlb, ThumbView, base64ToBuffer, revision: T ? T.REVISION : null };
 })(typeof window !== "undefined" ? window : self); // a page, or the gallery's worker
