@@ -155,15 +155,15 @@ def relod_command(
         ..., help="An output folder of `gltf-thumbs batch` (holds index.sqlite)."
     ),
     lods: str = params.lods(required=True, new=True),
-    workers: int = params.workers(),
-    scheduler: Optional[str] = params.scheduler(),
-    split: bool = params.split(),
+    split: bool = params.split(),  # the LOD flags in regenerate's order
     nseg: Optional[int] = params.nseg(),
+    weights: Optional[str] = params.weights(),
     preset: str = params.preset(),
     quantize: bool = params.quantize(),
     instanced: bool = params.instanced(),
-    weights: Optional[str] = params.weights(),
     strict_budget: Optional[bool] = params.strict_budget(),
+    workers: int = params.workers(),
+    scheduler: Optional[str] = params.scheduler(),
     render: Optional[bool] = typer.Option(
         None, "--render/--no-render", help="Render again (default: as the batch did)."
     ),

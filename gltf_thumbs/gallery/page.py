@@ -2,8 +2,8 @@
 
 ``build_gallery(folder, out_html, options) -> Gallery`` reads the models from
 ``FOLDER/index.sqlite`` (a ``batch`` output: its ``done`` rows and posters)
-or, without one, every ``*.glb`` under FOLDER but the per-LOD files of
-``convert --split``; a glb that cannot be read is reported and left out.
+or, without one, every ``*.glb`` under FOLDER but the ``--split`` and
+``--instanced`` files beside a model's glb; a glb that cannot be read is reported and left out.
 Per model: the summary (parts, sizes, LODs) and the framing box of the glb,
 a poster (found beside the glb, else rendered), the 2D turntable strip (one
 WebP of the default LOD's frames, found or rendered), the glb (its
