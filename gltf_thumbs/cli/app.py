@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import List, Optional
+from typing import List
 
 import typer
 
@@ -37,6 +37,7 @@ def fail(exc: InputError) -> None:
 
 
 @app.command()
+@params.with_lod_flags()
 def convert(
     inputs: List[Path] = typer.Argument(
         ..., help="Source models (OBJ, OFF, PLY, STL, GLB/glTF, 3MF, DAE)."
@@ -45,21 +46,14 @@ def convert(
         ..., "-o", "--output", help="Output .glb (one input) or folder (several)."
     ),
     lods: str = params.lods(),
-    split: bool = params.split(),
-    nseg: Optional[int] = params.nseg(),
-    weights: Optional[str] = params.weights(),
-    preset: str = params.preset(),
-    quantize: bool = params.quantize(),
-    instanced: bool = params.instanced(),
-    strict_budget: Optional[bool] = params.strict_budget(),
+    flags: params.LodFlags = None,
     quiet: bool = params.quiet(),
 ) -> None:
     """Convert source models into glb thumbnails with several LODs."""
     from ..pipeline import convert as run
 
     try:
-        options = params.build_options(lods, split, nseg, weights, preset, quantize, instanced,
-                                       strict_budget)  # fmt: skip
+        options = params.build_options(lods, *flags)
         if len(inputs) > 1 or output.is_dir() or str(output).endswith(("/", "\\")):
             outs = [output / (Path(i).stem + ".glb") for i in inputs]
         else:
@@ -123,17 +117,12 @@ def decompose(
 
 
 @app.command()
+@params.with_lod_flags(stored=True)
 def regenerate(
     input: Path = typer.Argument(..., help="A glb written by gltf-thumbs."),
     output: Path = typer.Option(..., "-o", "--output", help="Output .glb."),
     lods: str = params.lods(new=True),
-    split: bool = params.split(),
-    nseg: Optional[int] = params.nseg(stored=True),
-    weights: Optional[str] = params.weights(stored=True),
-    preset: Optional[str] = params.preset(stored=True),
-    quantize: Optional[bool] = params.quantize(stored=True),
-    instanced: Optional[bool] = params.instanced(stored=True),
-    strict_budget: Optional[bool] = params.strict_budget(stored=True),
+    flags: params.LodFlags = None,
 ) -> None:
     """New LODs from the parts descriptor stored in a glb, without the source model.
 
@@ -144,7 +133,6 @@ def regenerate(
 
     try:
         budgets = params.parse_budgets(lods)
-        flags = (split, nseg, weights, preset, quantize, instanced, strict_budget)
         params.override(Options(), *flags)  # check the flags first
         result = run(input, output, lods=budgets, overrides=lambda o: params.override(o, *flags))
     except InputError as exc:

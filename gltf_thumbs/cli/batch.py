@@ -109,6 +109,7 @@ def _finish(summary, quiet: bool, out: Path, verb: str) -> None:
         raise typer.Exit(1)
 
 
+@params.with_lod_flags()
 def batch_command(
     src: Path = typer.Argument(
         ...,
@@ -123,13 +124,7 @@ def batch_command(
     render: bool = typer.Option(
         False, "--render", help="Also render poster, contact sheet and turntable per model."
     ),
-    split: bool = params.split(),
-    nseg: Optional[int] = params.nseg(),
-    preset: str = params.preset(),
-    quantize: bool = params.quantize(),
-    instanced: bool = params.instanced(),
-    weights: Optional[str] = params.weights(),
-    strict_budget: Optional[bool] = params.strict_budget(),
+    flags: params.LodFlags = None,
     timeout: float = params.timeout(),
     memory: str = params.memory(),
     force: bool = typer.Option(False, "--force", help="Convert everything again."),
@@ -144,26 +139,20 @@ def batch_command(
     """Convert a whole library in parallel, incrementally, with an SQLite index."""
     from ..batch.coordinator import run_batch
 
-    flags = (lods, split, nseg, weights, preset, quantize, instanced, strict_budget)
     run = partial(run_batch, src, output, render=render, force=force, retry_failed=retry_failed,
                   rehash=rehash)  # fmt: skip
-    _execute(run, flags, workers, scheduler, timeout, memory, quiet, output, "convert")
+    _execute(run, (lods, *flags), workers, scheduler, timeout, memory, quiet, output, "convert")
 
 
+@params.with_lod_flags()
 def relod_command(
     library: Path = typer.Argument(
         ..., help="An output folder of `gltf-thumbs batch` (holds index.sqlite)."
     ),
     lods: str = params.lods(required=True, new=True),
-    split: bool = params.split(),  # the LOD flags in regenerate's order
-    nseg: Optional[int] = params.nseg(),
-    weights: Optional[str] = params.weights(),
-    preset: str = params.preset(),
-    quantize: bool = params.quantize(),
-    instanced: bool = params.instanced(),
-    strict_budget: Optional[bool] = params.strict_budget(),
     workers: int = params.workers(),
     scheduler: Optional[str] = params.scheduler(),
+    flags: params.LodFlags = None,
     render: Optional[bool] = typer.Option(
         None, "--render/--no-render", help="Render again (default: as the batch did)."
     ),
@@ -174,9 +163,8 @@ def relod_command(
     """New LODs for a whole converted library from its stored parts descriptors (no sources)."""
     from ..batch.coordinator import run_relod
 
-    flags = (lods, split, nseg, weights, preset, quantize, instanced, strict_budget)
     run = partial(run_relod, library, render=render)
-    _execute(run, flags, workers, scheduler, timeout, memory, quiet, library, "relod")
+    _execute(run, (lods, *flags), workers, scheduler, timeout, memory, quiet, library, "relod")
 
 
 def _execute(run, flags: tuple, workers: int, scheduler: str | None, timeout: float, memory: str,

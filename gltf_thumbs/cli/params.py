@@ -4,7 +4,8 @@ Each function returns the ``typer.Option`` of one flag, its default and help
 text taken from gltf_thumbs/options.py, so ``convert``, ``regenerate``,
 ``batch`` and ``relod`` spell a flag the same way. ``stored=True`` gives the
 variant of a command that reads a glb (``regenerate``, ``relod``): no default,
-the glb's stored setting applies. ``build_options`` turns the flag values into
+the glb's stored setting applies. ``with_lod_flags`` gives a command the whole
+set of LOD flags as one ``LodFlags`` argument. ``build_options`` turns the flag values into
 ``Options``; the checks raise ``InputError`` naming the flag, so the stages
 take option objects and never need to know a flag's name. Imports neither
 NumPy nor trimesh, so a batch with nothing to do starts fast.
@@ -13,6 +14,9 @@ NumPy nor trimesh, so a batch with nothing to do starts fast.
 from __future__ import annotations
 
 import dataclasses
+import functools
+import inspect
+from typing import NamedTuple, Optional, get_type_hints
 
 import typer
 
@@ -110,6 +114,50 @@ def strict_budget(stored: bool = False):
         help="A budget is a hard limit: parts beyond it are left out (default: every significant "
         f"part keeps a d-cylinder, even past the budget){f'; {_STORED}' if stored else ''}.",
     )
+
+
+class LodFlags(NamedTuple):
+    """The flags that shape the LODs, in ``override``'s order (None: not given)."""
+
+    split: bool
+    nseg: Optional[int]
+    weights: Optional[str]
+    preset: Optional[str]
+    quantize: Optional[bool]
+    instanced: Optional[bool]
+    strict_budget: Optional[bool]
+
+
+def with_lod_flags(stored: bool = False):
+    """Decorator: the command's ``flags: LodFlags`` parameter becomes the LOD flags
+    (``--split`` ... ``--strict-budget``), declared here once; the command gets them
+    back as one ``LodFlags``."""
+    declared = {"split": split(), "nseg": nseg(stored), "weights": weights(stored),
+                "preset": preset(stored), "quantize": quantize(stored),
+                "instanced": instanced(stored), "strict_budget": strict_budget(stored)}  # fmt: skip
+    kind, types = inspect.Parameter.KEYWORD_ONLY, get_type_hints(LodFlags)
+    added = [inspect.Parameter(name, kind, default=declared[name], annotation=types[name])
+             for name in LodFlags._fields]  # fmt: skip
+
+    def wrap(command):
+        sig = inspect.signature(command)
+        names = list(sig.parameters)
+        at = names.index("flags")
+        before = [sig.parameters[n] for n in names[:at]]
+        after = [sig.parameters[n] for n in names[at + 1 :]]
+
+        @functools.wraps(command)
+        def run(*args, **kwargs):
+            flags = LodFlags(*(kwargs.pop(name) for name in LodFlags._fields))
+            return command(*args, flags=flags, **kwargs)
+
+        kw = [p.replace(kind=kind) for p in after]
+        run.__signature__ = sig.replace(parameters=[*before, *added, *kw])
+        run.__annotations__ = {k: v for k, v in command.__annotations__.items() if k != "flags"}
+        run.__annotations__.update({p.name: p.annotation for p in added})
+        return run
+
+    return wrap
 
 
 def workers():
