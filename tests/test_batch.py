@@ -8,6 +8,7 @@ figure, a flat square, garbage); the corpus test skips without the corpus.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import signal
@@ -186,6 +187,26 @@ def test_plan_reads_a_source_again_only_when_its_stat_changed(tmp_path):
         os.utime(model, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
         assert plan() == ([], 1)
         assert index.rows()["m.obj"].source_mtime_ns == st.st_mtime_ns + 10**9
+
+
+def test_relod_plan_takes_the_lod_options_and_keeps_the_stored_rest(tmp_path):
+    from gltf_thumbs.options import DescribeOptions, InstancedOptions
+
+    stored = dataclasses.replace(Options(), describe=DescribeOptions(n_slices=200))
+    settings = batch.settings_dict(stored, False)
+    digest = batch.settings_hash(settings)
+    with Index(tmp_path) as index:
+        index.add_settings(digest, settings)
+        run = index.start_run("batch", str(tmp_path), digest, "local", 1, 1)
+        index.record(run, {"source": "m.obj", "source_path": "/src/m.obj", "settings": digest,
+                           "status": "done", "glb": "m.glb"}, {}, [], [])  # fmt: skip
+        new = dataclasses.replace(Options(lods=(5,)), instanced=InstancedOptions(enabled=True))
+        jobs, new_settings = batch._plan_relod(index, tmp_path, new, None)
+    ((payload, row),) = jobs
+    relod = batch.options_from_dict(payload["options"])
+    assert relod.lods == (5,) and relod.instanced.enabled  # the flags given to relod
+    assert relod.describe.n_slices == 200  # baked into the stored parts descriptor
+    assert row["source_path"] == "/src/m.obj" and list(new_settings) == [row["settings"]]
 
 
 def test_discover_folder_and_list(tmp_path, library):

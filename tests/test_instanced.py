@@ -78,6 +78,7 @@ def test_validator_clean_and_extension_declared(models, name):
 
 
 @pytest.mark.parametrize("name", ["figure", "table"])
+@pytest.mark.gl
 def test_renderer_draws_the_baked_silhouette_in_part_colours(models, name):
     from gltf_thumbs.gltf.summary import summary
     from gltf_thumbs.renderer import load_model
@@ -104,6 +105,8 @@ def test_renderer_draws_the_baked_silhouette_in_part_colours(models, name):
     print(f"\n{name} instanced vs baked (ours): " + "; ".join(report))
 
 
+@pytest.mark.browser
+@pytest.mark.gl
 def test_three_draws_instanced_like_our_renderer_and_the_baked_file(models, browser):  # noqa: F811
     glb = models["figure"]
     inst = instanced_path(glb)

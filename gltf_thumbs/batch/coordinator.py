@@ -243,7 +243,7 @@ def _plan_relod(index: Index, out: Path, options, render: bool | None) -> tuple[
         old = index.settings_json(r.settings) or {"options": {}, "render": False}
         merged = dataclasses.replace(options_from_dict(old["options"]), lods=options.lods,
                                      approximate=options.approximate, geometry=options.geometry,
-                                     write=options.write)  # fmt: skip
+                                     write=options.write, instanced=options.instanced)  # fmt: skip
         rend = old.get("render", False) if render is None else render
         settings = settings_dict(merged, rend)
         digest = settings_hash(settings)
@@ -376,7 +376,7 @@ def run_relod(out, options, *, workers: int = 1, scheduler: str | None = None,
               on_result: Callable | None = None) -> Summary:  # fmt: skip
     """New LODs for every converted model of ``out`` from its stored glb.
 
-    ``options`` gives the LODs and the approximate/geometry/write options; the
+    ``options`` gives the LODs and the approximate/geometry/write/instanced options; the
     load/decompose/describe options of each row's settings are kept (they are
     baked into its parts descriptor), so the row's new settings hash is the
     one a ``batch`` with the same options would compute, and that batch skips.
