@@ -583,7 +583,8 @@ COMPARE_JS = """async ({b64, size, shots}) => {
 @pytest.fixture(scope="module")
 def compare_models(tmp_path_factory) -> list[Path]:
     """The example figure and the table as glb.py writes them (one POSITION/NORMAL accessor
-    pair shared by every part and LOD, an index accessor per part), quantized and float32."""
+    pair shared by every part and LOD, an index accessor per part), quantized and float32,
+    and the figure's instanced glb."""
     from test_viewers import _table_obj
 
     from gltf_thumbs import example
@@ -600,6 +601,13 @@ def compare_models(tmp_path_factory) -> list[Path]:
             glb = d / f"{name}{'' if q else '_float'}.glb"
             convert(d / f"{name}.obj", glb, lods=(7, 20, 50), options=opts)
             out.append(glb)
+    # and the instanced figure (EXT_mesh_gpu_instancing: glview expands the instances)
+    from gltf_thumbs.gltf.instanced import instanced_path
+    from gltf_thumbs.options import InstancedOptions
+
+    opts = dataclasses.replace(Options(), instanced=InstancedOptions(enabled=True))
+    convert(d / "figure.obj", d / "figure_i.glb", lods=(7, 20, 50), options=opts)
+    out.append(instanced_path(d / "figure_i.glb"))
     return out
 
 

@@ -14,7 +14,7 @@ direction, both chosen by the least residual. A LOD is then one node per
 taper class drawing a unit frustum (radius 1 at x = -1, radius ``taper`` at
 x = +1, ``nseg`` segments, caps from its end rings) with
 ``EXT_mesh_gpu_instancing``: per-instance TRANSLATION and SCALE (float, the
-only type the extension allows), ROTATION (normalized short or byte) and the
+only type the extension allows), ROTATION (normalized byte) and the
 part colour as ``_COLOR_0`` (normalized unsigned byte RGB, linear; three.js
 reads it into ``InstancedMesh.instanceColor``) over one white material. Unit
 frustums are stored with ``KHR_mesh_quantization`` (normalized byte
@@ -202,6 +202,15 @@ def instanced_glb_bytes(
     }
     if store_descriptor:
         gltf["extras"] = {EXTRAS_KEY: encode_parts(descriptor, blob, source, settings)}
+    _scenes(gltf, blob, thumbs, lods, options, store_descriptor)
+    gltf["scene"] = len(gltf["scenes"]) - 1  # the finest LOD
+    data = blob.padded()
+    gltf["buffers"].append({"byteLength": len(data)})
+    return pack_glb(gltf, data)
+
+
+def _scenes(gltf: dict, blob: Blob, thumbs, lods: list[Instances], options, store_descriptor):
+    """The unit frustums, one scene per LOD with a node per taper class, the instance data."""
     used = sorted({int(k) for lod in lods for k in lod.taper_class})
     mesh_of = _unit_meshes(gltf, blob, [options.tapers[k] for k in used], options.nseg)
     mesh_of = dict(zip(used, mesh_of))
@@ -229,10 +238,6 @@ def instanced_glb_bytes(
     raw = b"".join(chunks)
     blob.views[view].update(byteOffset=len(blob.data), byteLength=len(raw))
     blob.data.extend(raw)
-    gltf["scene"] = len(gltf["scenes"]) - 1  # the finest LOD
-    data = blob.padded()
-    gltf["buffers"].append({"byteLength": len(data)})
-    return pack_glb(gltf, data)
 
 
 def _unit_meshes(gltf: dict, blob: Blob, tapers: list[float], nseg: int) -> list[int]:
