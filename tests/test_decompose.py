@@ -170,7 +170,7 @@ def test_patches_do_not_straddle_a_leg_joint():
     is 90% pure."""
     v, f, owner = table_with_eight_legs()
     mesh = Mesh(v, f, "table")
-    d = decompose(mesh, DecomposeOptions(split_tau=0.08))  # opt-in (see decompose.py)
+    d = decompose(mesh, DecomposeOptions(split_tau=0.08))  # opt-in (docs/decisions/decompose.md)
     check_contract(mesh, d)
     legs = [part_purity(d.face_labels, owner, k) for k in range(1, 9)]
     assert all(share > 0.9 and label != 0 for share, label in legs), legs
