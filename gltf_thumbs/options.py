@@ -120,6 +120,14 @@ class DescribeOptions:
     median_slices: int = 17
     median_tol: float = 0.5
     seed: int = 0
+    # man-made parts (stages/man_made.py): a part with at least flat_share
+    # of its area on faces within flat_deg degrees of the three axes of its
+    # minimum-volume oriented box takes those axes as its frame (a cube's
+    # tied principal axes spin), extent radii, and per slice the exponent n
+    # of the superellipse |y/a|^n + |z/b|^n = 1 that fits its outline best,
+    # from man_made.EXPONENTS; flat_share > 1 = off (every part an ellipse stack)
+    flat_share: float = 0.5
+    flat_deg: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -263,13 +271,13 @@ def with_preset(options: Options, preset: str) -> Options:
     if preset == "default":  # the knobs a preset sets, back to their defaults
         d, a, g = DescribeOptions(), ApproximateOptions(), GeometryOptions()
         return replace(options, describe=replace(options.describe, axis=d.axis, clamp_radii=d.clamp_radii, radii=d.radii,
-                                                 median_slices=d.median_slices),
+                                                 median_slices=d.median_slices, flat_share=d.flat_share),
                        approximate=replace(options.approximate, keep=a.keep, split=a.split,
                                            strict_budget=a.strict_budget),
                        geometry=replace(options.geometry, rings=g.rings), preset="default")  # fmt: skip
     if preset == "paper":
         return replace(options, describe=replace(options.describe, axis="pca", clamp_radii=False, radii="fit",
-                                                 median_slices=0),
+                                                 median_slices=0, flat_share=2.0),
                        approximate=replace(options.approximate, keep="volume", split="worst",
                                            strict_budget=True),
                        geometry=replace(options.geometry, rings="ends"), preset="paper")  # fmt: skip

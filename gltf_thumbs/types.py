@@ -69,6 +69,9 @@ class Part:
                    values were interpolated from its neighbours
     area         : surface area of the part's faces, source units squared
     n_samples    : surface samples drawn for this part
+    exponents    : (k,) float64 or None, per slice the exponent n of the
+                   cross-section |y/RW|^n + |z/RH|^n = 1 (a superellipse:
+                   2 = an ellipse, large = a rectangle); None = 2 everywhere
     """
 
     rotation: np.ndarray
@@ -80,6 +83,7 @@ class Part:
     filled: np.ndarray
     area: float
     n_samples: int
+    exponents: np.ndarray | None = None
 
     @property
     def n_slices(self) -> int:

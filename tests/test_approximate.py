@@ -178,6 +178,17 @@ def test_split_errors_are_the_two_halves():
     loop = [slice_errors(part, 3, c, 10.0, w)[0].sum() + slice_errors(part, c, n - 1, 10.0, w)[0].sum()
             for c in range(5, n - 2)]  # fmt: skip
     np.testing.assert_allclose(pair, loop, rtol=1e-12, atol=1e-15)
+    # superellipse slices (a box turning round): the exponent is interpolated
+    # like the radii, and the area term sees it
+    boxy = replace(part, exponents=np.where(x < 0.5, 40.0, 2.0))
+    pair = split_errors(boxy, 3, n - 1, 2, 10.0, w)
+    loop = [slice_errors(boxy, 3, c, 10.0, w)[0].sum() + slice_errors(boxy, c, n - 1, 10.0, w)[0].sum()
+            for c in range(5, n - 2)]  # fmt: skip
+    np.testing.assert_allclose(pair, loop, rtol=1e-12, atol=1e-15)
+    assert (
+        slice_errors(boxy, 3, n - 1, 10.0, w)[0].sum()
+        > slice_errors(part, 3, n - 1, 10.0, w)[0].sum()
+    )
 
 
 def test_best_cut_is_no_worse_than_the_worst_slice():

@@ -159,3 +159,65 @@ def test_robust_pass_keeps_a_taper_and_the_paper_preset_turns_it_off():
     assert with_preset(Options(), "paper").describe.median_slices == 0
     paper_then_default = with_preset(with_preset(Options(), "paper"), "default")
     assert paper_then_default.describe.median_slices == DescribeOptions().median_slices
+
+
+def _boxes(name: str):
+    """A generated man-made model, turned off the axes, and its face directions (3, 3) rows."""
+    import trimesh
+
+    turn = trimesh.transformations.rotation_matrix(0.3, [1, 2, 3])
+    if name == "cube":
+        m = trimesh.creation.box((1, 1, 1))
+    elif name == "box":
+        m = trimesh.creation.box((2, 1, 0.5))
+    else:  # an L-bracket: two plates at a right angle, one solid
+        plates = [trimesh.creation.box((2, 0.4, 1), trimesh.transformations.translation_matrix((1, 0.2, 0.5))),
+                  trimesh.creation.box((0.4, 2, 1), trimesh.transformations.translation_matrix((0.2, 1.0, 0.5)))]  # fmt: skip
+        m = trimesh.boolean.union(plates, engine="manifold")
+    m.apply_transform(turn)
+    return Mesh(np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)), turn[:3, :3].T
+
+
+@pytest.mark.parametrize("name", ["cube", "box", "L-bracket"])
+def test_man_made_parts_get_square_face_aligned_rings(name):
+    from gltf_thumbs.gltf import codec
+    from gltf_thumbs.stages.decompose.core import decompose
+
+    mesh, faces = _boxes(name)
+    d = codec.roundtrip(describe(mesh, decompose(mesh)))  # as the glb stores it
+    for part in d.parts:
+        # face-aligned: each axis of the frame is one of the model's face directions
+        np.testing.assert_allclose(np.abs(faces @ part.rotation).max(axis=0), 1.0, atol=1e-6)
+        # square: the rings of the slices that hold the part's full cross-section
+        full = (part.radii > 0.9 * part.radii.max(axis=0)).all(axis=1)
+        assert part.exponents is not None and full.sum() >= 0.5 * part.n_slices
+        assert (part.exponents[full] >= 12).all(), part.exponents
+    off = describe(mesh, decompose(mesh), DescribeOptions(flat_share=2.0))
+    assert all(p.exponents is None for p in off.parts)
+
+
+def test_curved_parts_stay_ellipses():
+    v, f = elliptic_cylinder(2.0, 1.0, 10.0)
+    d = describe(Mesh(v, f), Decomposition(np.zeros(len(f), np.int32), 1))
+    assert d.parts[0].exponents is None
+
+
+def test_cube_thumbnail_reaches_its_corners(tmp_path):
+    """The baked rings of a cube's LOD: on the cube's faces, with a vertex at each corner."""
+    from helpers import assert_valid, write_obj
+
+    from gltf_thumbs.pipeline import convert, regenerate
+
+    mesh, faces = _boxes("cube")
+    out = tmp_path / "cube.glb"
+    r = convert(write_obj(tmp_path / "cube.obj", mesh.vertices, mesh.faces), out, lods=(7,))
+    again = regenerate(out, tmp_path / "again.glb", lods=(7,))  # the exponents are stored
+    assert again.glb == r.glb
+    assert_valid(out)
+    [(_, pos, _, strip)] = r.geometry.lod(7)
+    local = np.abs((pos[np.unique(strip)] - mesh.vertices.mean(axis=0)) @ faces.T)  # cube frame
+    assert local.max() < 0.52  # nothing far outside the cube (half-size 0.5)
+    on_face = local.max(axis=1)
+    assert np.median(on_face) > 0.48
+    corners = (local > 0.47).all(axis=1)
+    assert corners.sum() >= 8

@@ -77,6 +77,10 @@ def encode_parts(
     ])  # fmt: skip
     view = blob.add(np.frombuffer(zlib.compress(raw, 9), np.uint8))
     extra = {"settings": settings} if settings else {}
+    if any(part.exponents is not None for part in descriptor.parts):
+        rows = zlib.compress(_exponent_rows(descriptor).tobytes(), 9)
+        extra["exponents"] = {"bufferView": blob.add(np.frombuffer(rows, np.uint8)),
+                              "encoding": "deflate", "scale": EXPONENT_SCALE}  # fmt: skip
     return {
         **extra,
         "version": DESCRIPTOR_VERSION,
@@ -87,6 +91,36 @@ def encode_parts(
         "count": len(descriptor.parts),
         "tables": {"bufferView": view, "encoding": "deflate", "slices": int(counts[:, 0].sum())},
     }
+
+
+# superellipse exponents (stages/man_made.py), one uint8 n / EXPONENT_SCALE per slice
+# row (man_made.EXPONENTS are multiples of 0.25); absent: every slice is an ellipse
+EXPONENT_SCALE = 0.25
+
+
+def _exponent_rows(descriptor: PartsDescriptor) -> np.ndarray:
+    rows = [
+        np.full(p.n_slices, 2.0) if p.exponents is None else p.exponents for p in descriptor.parts
+    ]
+    return np.clip(np.round(np.concatenate(rows) / EXPONENT_SCALE), 1, 255).astype(np.uint8)
+
+
+def _exponents_of(obj: dict, view_bytes, rows: int) -> np.ndarray | None:
+    """(rows,) float64 exponents of the stored slices, or None (all ellipses)."""
+    if "exponents" not in obj:
+        return None
+    try:
+        raw = zlib.decompress(view_bytes(obj["exponents"]["bufferView"]))
+    except zlib.error as exc:
+        raise ValueError(f"the exponents do not inflate: {exc}") from None
+    if len(raw) != rows:
+        raise ValueError(f"the exponents hold {len(raw)} slices, the slices table {rows}")
+    return np.frombuffer(raw, np.uint8).astype(np.float64) * float(obj["exponents"]["scale"])
+
+
+def _part_exponents(rows: np.ndarray | None, first: int, n: int) -> np.ndarray | None:
+    e = None if rows is None else rows[first : first + n].copy()
+    return None if e is None or (e == 2.0).all() else e
 
 
 def decode_parts(obj: dict, view_bytes) -> PartsDescriptor:
@@ -108,6 +142,7 @@ def decode_parts(obj: dict, view_bytes) -> PartsDescriptor:
     filled = np.unpackbits(bits, count=rows, bitorder="little").astype(bool)
     if n_slices.sum() != rows:
         raise ValueError(f"parts hold {n_slices.sum()} slices, the slices table {rows}")
+    exponents = _exponents_of(obj, view_bytes, rows)
     parts, first = [], 0
     for f, k, m in zip(frames, n_slices, samples):
         lo, hi = f[14:18], f[18:22]
@@ -124,6 +159,7 @@ def decode_parts(obj: dict, view_bytes) -> PartsDescriptor:
                 filled=filled[first : first + k].copy(),
                 area=float(f[22]),
                 n_samples=int(m),
+                exponents=_part_exponents(exponents, first, int(k)),
             )
         )
         first += int(k)

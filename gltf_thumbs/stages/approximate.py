@@ -29,6 +29,7 @@ from __future__ import annotations
 import heapq
 
 import numpy as np
+from scipy.special import gamma
 
 from ..errors import InputError
 from ..options import ApproximateOptions
@@ -265,8 +266,15 @@ def split_errors(
     t = ((i - a) / (b - a))[..., None]
     c0, c1 = part.centers[first + a], part.centers[first + b]
     r0, r1 = part.radii[first + a], part.radii[first + b]
+    areas = None
+    if part.exponents is not None:
+        e0, e1 = part.exponents[first + a], part.exponents[first + b]
+        areas = (
+            area_factor(part.exponents[first : last + 1]),
+            area_factor((1 - t[..., 0]) * e0 + t[..., 0] * e1),
+        )
     per_slice = _errors(part.centers[first : last + 1], part.radii[first : last + 1],
-                        (1 - t) * c0 + t * c1, (1 - t) * r0 + t * r1, diag, weights)  # fmt: skip
+                        (1 - t) * c0 + t * c1, (1 - t) * r0 + t * r1, diag, weights, areas)  # fmt: skip
     return per_slice.sum(axis=1) * (part.dx / diag)
 
 
@@ -279,16 +287,34 @@ def slice_errors(
     the per-slice error times the slice's thickness dx/D; E is its sum.
     """
     c_hat, r_hat = interpolate(part, first, last)
-    per_slice = _errors(
-        part.centers[first : last + 1], part.radii[first : last + 1], c_hat, r_hat, diag, weights
-    )
+    areas = None
+    if part.exponents is not None:  # the exponent interpolated like the radii
+        t = np.arange(last - first + 1) / max(last - first, 1)
+        e_hat = (1 - t) * part.exponents[first] + t * part.exponents[last]
+        areas = (area_factor(part.exponents[first : last + 1]), area_factor(e_hat))
+    per_slice = _errors(part.centers[first : last + 1], part.radii[first : last + 1],
+                        c_hat, r_hat, diag, weights, areas)  # fmt: skip
     return per_slice * (part.dx / diag), per_slice
 
 
-def _errors(c, r, c_hat, r_hat, diag: float, weights: np.ndarray) -> np.ndarray:
-    """Per-slice weighted error of centres/radii ``c_hat``, ``r_hat`` (..., k, 2) against (k, 2)."""
+def _errors(c, r, c_hat, r_hat, diag: float, weights: np.ndarray, areas=None) -> np.ndarray:
+    """Per-slice weighted error of centres/radii ``c_hat``, ``r_hat`` (..., k, 2) against (k, 2).
+
+    ``areas``: (factor (k,), factor_hat (..., k)) of the cross-sections' areas
+    over RW * RH (``area_factor``) for superellipse slices; None: ellipses (pi).
+    """
     psi1 = np.abs(ellipse_perimeter(r) - ellipse_perimeter(r_hat)) / diag
     psi2 = 2 * np.pi * np.linalg.norm(c - c_hat, axis=-1) / diag
     mean_r = np.sqrt(np.maximum(np.prod(r, axis=-1), 1e-300))
-    psi3 = np.pi * np.abs(np.prod(r, axis=-1) - np.prod(r_hat, axis=-1)) / (diag * mean_r)
+    if areas is None:
+        psi3 = np.pi * np.abs(np.prod(r, axis=-1) - np.prod(r_hat, axis=-1)) / (diag * mean_r)
+    else:
+        f, f_hat = areas
+        psi3 = np.abs(f * np.prod(r, axis=-1) - f_hat * np.prod(r_hat, axis=-1)) / (diag * mean_r)
     return weights[0] * psi1 + weights[1] * psi2 + weights[2] * psi3
+
+
+def area_factor(exponents: np.ndarray) -> np.ndarray:
+    """Area of the superellipse |y/a|^n + |z/b|^n = 1 over a*b: pi at n = 2, 4 as n grows."""
+    e = np.asarray(exponents, dtype=np.float64)
+    return 4 * gamma(1 + 1 / e) ** 2 / gamma(1 + 2 / e)

@@ -2,21 +2,20 @@
 
 Public entry point: ``describe(mesh, decomposition, options) -> PartsDescriptor``.
 
-Per part: uniform surface samples by area (``default_rng(seed + part)``, so
-the same input gives the same samples); a PCA frame from their covariance,
-axes by decreasing variance, signs fixed by the third moment, right-handed;
-the slicing axis is the principal axis whose slices are closest to ellipses
-(``axis="best"``; the first one unless another is clearly better, e.g. a
-cup's axis of symmetry). The part's extent along that axis (from its
-vertices, so tips are not cut short) is cut into equal slabs, the model's
-slice budget spread over parts by length. Per slice the skeleton point and
-the radii RW, RH are the axis-aligned ellipse fitted by linear least squares
-to ``A y^2 + B z^2 + C y + D z = 1`` (exact for any elliptic cross-section),
-with the slice mean and RMS radii as fallback when the fit is wild; where the
-samples stray from that ellipse (``radii="auto"``) the slice takes the
-ellipse inscribed in its bounding box. Empty slices are interpolated, and a
-robust median pass along the axis puts back in line the slices that jump
-away from their neighbours (a leg's stub left in a table top).
+Per part: surface samples by area (``default_rng(seed + part)``: the same
+input, the same samples) and a frame: PCA axes, sign-fixed and right-handed,
+the slicing axis the one whose slices are closest to ellipses (a cup's axis
+of symmetry); a man-made part (most of its area square to its minimum-volume
+box, ``flat_frame``) takes the box's axes, which do not spin when PCA's tie.
+The part's extent along the axis is cut into equal slabs. Per slice the
+skeleton point and radii RW, RH are the axis-aligned ellipse fitted by
+least squares to ``A y^2 + B z^2 + C y + D z = 1`` (exact for any elliptic
+cross-section; the slice mean and RMS radii when the fit is wild), or the
+ellipse inscribed in the slice's box where the samples stray from the fit;
+empty slices are interpolated and a robust median pass along the axis puts
+back in line slices that jump (a leg's stub left in a table top). Man-made
+parts take box radii and per slice the superellipse exponent n that fits
+the outline (``fit_exponents``): their rings are rectangles.
 
 Measurements and rejected variants: docs/decisions/describe.md.
 """
@@ -30,6 +29,7 @@ import numpy as np
 from ..errors import InputError
 from ..options import DescribeOptions
 from ..types import Decomposition, Mesh, Part, PartsDescriptor
+from .man_made import fit_exponents, flat_frame
 
 RADII_RULES = ("fit", "extent", "auto")
 
@@ -52,14 +52,13 @@ def describe(
     n_samples = np.maximum(
         options.min_samples_per_part, np.round(options.n_samples * part_area / total_area)
     ).astype(int)
-    frames, extents, samples, part_verts = [], [], [], []
+    frames, extents, samples, part_verts, man_made = [], [], [], [], []
     for p in range(decomposition.n_parts):
         faces = np.flatnonzero(labels == p)
         pts = sample_surface(tri[faces], face_area[faces], n_samples[p], options.seed + p)
-        rotation, center = pca_frame(pts)
-        if options.axis == "best":
-            rotation = best_axis(pts, rotation, center, options)
         verts = mesh.vertices[np.unique(mesh.faces[faces])]
+        rotation, center, flat = _frame(pts, tri[faces], face_area[faces], verts, options)
+        man_made.append(flat)
         xs = (verts - center) @ rotation[:, 0]
         frames.append((rotation, center))
         extents.append((float(xs.min()), float(xs.max())))
@@ -73,8 +72,9 @@ def describe(
         rotation, center = frames[p]
         lo, hi = extents[p]
         local = (samples[p] - center) @ rotation  # PCA frame
-        outline = (part_verts[p] - center) @ rotation if options.radii != "fit" else None
-        centers, radii, filled = measure_slices(local, lo, hi, n_slices[p], options, outline)
+        outline = (part_verts[p] - center) @ rotation  # PCA frame
+        centers, radii, filled, exponents = _slices(local, outline, lo, hi, n_slices[p],
+                                                    man_made[p], options)  # fmt: skip
         parts.append(
             Part(
                 rotation=rotation,
@@ -86,10 +86,37 @@ def describe(
                 filled=filled,
                 area=float(part_area[p]),
                 n_samples=int(n_samples[p]),
+                exponents=exponents,
             )
         )
     return PartsDescriptor(
         parts=tuple(parts), bounds=mesh.bounds, seed=options.seed, samples=tuple(samples)
+    )
+
+
+def _frame(points, triangles, areas, vertices, options: DescribeOptions):
+    """(rotation, centre, man-made?) of one part: its box's axes if man-made, else PCA's."""
+    rotation, center = pca_frame(points)
+    flat = flat_frame(triangles, areas, vertices, options)
+    if flat is not None:
+        return flat, center, True
+    if options.axis == "best":
+        rotation = best_axis(points, rotation, center, options)
+    return rotation, center, False
+
+
+def _slices(local, outline, lo: float, hi: float, n: int, man_made: bool, options: DescribeOptions):
+    """centers, radii, filled and exponents (None: ellipses) of one part's ``n`` slices."""
+    if not man_made:
+        outline = outline if options.radii != "fit" else None
+        return (*measure_slices(local, lo, hi, n, options, outline), None)
+    box = replace(options, radii="extent")
+    centers, radii, filled = measure_slices(local, lo, hi, n, box, outline)
+    return (
+        centers,
+        radii,
+        filled,
+        fit_exponents(np.vstack([local, outline]), lo, hi, centers, radii),
     )
 
 

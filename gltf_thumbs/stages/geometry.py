@@ -11,7 +11,10 @@ part's end rings at its extent, so limbs reach their tips. Ring values
 LOD's rings that fits every slice of the part in least squares
 (``fit_rings``); ``rings="ends"`` (the paper) takes the end slices' own
 measurements, and then one vertex set per part serves every LOD. Fitted
-rings differ per LOD; a ring identical in two LODs is stored once. Strips
+rings differ per LOD; a ring identical in two LODs is stored once. A part
+with superellipse exponents gets superellipse rings with a vertex at each
+corner, and caps of their own with flat normals (``_superellipse_rings``,
+``_with_caps``). Strips
 (glTF mode 5) index the tube; positions and normals are baked in the source
 frame and units, so the glb needs no node transforms.
 
@@ -21,6 +24,7 @@ Measurements and rejected variants: docs/decisions/geometry.md.
 from __future__ import annotations
 
 import numpy as np
+from scipy.special import gamma
 
 from ..gltf.container import strip_to_triangles  # noqa: F401 (re-exported: the strips' reader)
 from ..options import GeometryOptions
@@ -65,14 +69,14 @@ def _shared_rings(part: Part, thumbnails, p: int, n_around: int):
     cuts = sorted(
         {s for t in thumbnails for c in t.cylinders if c.part == p for s in (c.first, c.last)}
     )
-    positions, normals = _rings(part, np.array(cuts), n_around)
+    positions, normals, caps = _with_caps(part, *_rings(part, np.array(cuts), n_around), n_around)
     ring_of = {s: i for i, s in enumerate(cuts)}
     indices = {}
     for t in thumbnails:
         cyl = [c for c in t.cylinders if c.part == p]
         if cyl:
             spans = [(ring_of[c.first], ring_of[c.last]) for c in cyl]
-            indices[t.budget] = _strip(spans, len(cuts), n_around)
+            indices[t.budget] = _strip(spans, len(cuts), n_around, caps)
     return positions, normals, indices
 
 
@@ -87,9 +91,11 @@ def _fitted_rings(part: Part, thumbnails, p: int, n_around: int, area_rings: boo
             continue
         cuts = np.array(sorted({s for c in cyl for s in (c.first, c.last)}))
         values = fit_rings(part, cuts)
-        pos, nrm = _rings(part, cuts, n_around, values, area_rings)
+        pos, nrm, caps = _with_caps(
+            part, *_rings(part, cuts, n_around, values, area_rings), n_around
+        )
         local = []
-        for i in range(len(cuts)):
+        for i in range(len(pos) // n_around):
             key = (
                 pos[i * n_around : (i + 1) * n_around].tobytes()
                 + nrm[i * n_around : (i + 1) * n_around].tobytes()
@@ -102,7 +108,7 @@ def _fitted_rings(part: Part, thumbnails, p: int, n_around: int, area_rings: boo
             local.append(ring_index[key])
         ring_of = {int(s): i for i, s in enumerate(cuts)}
         spans = [(ring_of[c.first], ring_of[c.last]) for c in cyl]
-        strip = _strip(spans, len(cuts), n_around).astype(np.int64)
+        strip = _strip(spans, len(cuts), n_around, caps).astype(np.int64)
         ring, seg = np.divmod(strip, n_around)
         indices[t.budget] = (np.asarray(local)[ring] * n_around + seg).astype(np.uint32)
     return np.concatenate(pos_list), np.concatenate(nrm_list), indices
@@ -127,28 +133,34 @@ def fit_rings(
     squared difference to every slice's measurements (hat-function least
     squares, one small solve per part and LOD). Returns centres (k, 2), radii
     (k, 2) and their slopes along x (k, 2) each (at an inner ring the mean
-    of its two segments' slopes, for smooth normals).
+    of its two segments' slopes, for smooth normals); for a part with
+    exponents also the rings' exponents (k,), fitted the same way.
     """
     xr = ring_x(part, cuts)
     xs = part.slice_x()
     k = len(cuts)
     if k == 1:
-        return (part.centers[cuts], part.radii[cuts], np.zeros((1, 2)), np.zeros((1, 2)))
+        ends = (part.centers[cuts], part.radii[cuts], np.zeros((1, 2)), np.zeros((1, 2)))
+        return ends if part.exponents is None else (*ends, part.exponents[cuts])
     j = np.clip(np.searchsorted(xr, xs, side="right") - 1, 0, k - 2)
     t = (xs - xr[j]) / np.maximum(xr[j + 1] - xr[j], 1e-300)
     basis = np.zeros((len(xs), k))
     basis[np.arange(len(xs)), j] = 1 - t
     basis[np.arange(len(xs)), j + 1] += t
     y = np.concatenate([part.centers, part.radii], axis=1)
+    if part.exponents is not None:
+        y = np.concatenate([y, part.exponents[:, None]], axis=1)
     # a tiny ridge keeps a ring that no slice constrains at its slice's value
     lam = 1e-6
     anchor = y[cuts]
     sol = np.linalg.solve(basis.T @ basis + lam * np.eye(k), basis.T @ y + lam * anchor)
-    centers, radii = sol[:, :2], np.maximum(sol[:, 2:], 1e-4 * part.length)
+    centers, radii = sol[:, :2], np.maximum(sol[:, 2:4], 1e-4 * part.length)
     slope = np.diff(np.concatenate([centers, radii], 1), axis=0) / np.diff(xr)[:, None]
     d = np.empty((k, 4))
     d[0], d[-1] = slope[0], slope[-1]
     d[1:-1] = 0.5 * (slope[:-1] + slope[1:])
+    if part.exponents is not None:
+        return centers, radii, d[:, :2], d[:, 2:], np.clip(sol[:, 4], 2.0, None)
     return centers, radii, d[:, :2], d[:, 2:]
 
 
@@ -164,7 +176,10 @@ def segments_for(part: Part, diag: float, options: GeometryOptions = GeometryOpt
     if r_px <= options.sagitta_px:
         return options.min_nseg
     n = int(np.ceil(np.pi / np.arccos(1 - options.sagitta_px / r_px)))
-    return int(np.clip(n, options.min_nseg, options.nseg))
+    n = int(np.clip(n, options.min_nseg, options.nseg))
+    if part.exponents is not None:  # a multiple of 4: a vertex at each corner (see _rings)
+        n = max(4, min(-(-n // 4) * 4, options.nseg // 4 * 4))
+    return n
 
 
 def _rings(
@@ -178,8 +193,8 @@ def _rings(
     n = part.n_slices
     x = ring_x(part, cuts)
     if values is not None:
-        c, r, dc, dr = values
-        if area_rings:
+        c, r, dc, dr = values[:4]
+        if area_rings and part.exponents is None:
             # the n-gon through the ring's vertices has the ellipse's area
             # (an inscribed 12-gon is 4.5% smaller, a 6-gon 17%)
             grow = np.sqrt((2 * np.pi / nseg) / np.sin(2 * np.pi / nseg))
@@ -193,6 +208,11 @@ def _rings(
             dc = dr = np.zeros((len(cuts), 2))
         c = part.centers[cuts]
         r = part.radii[cuts]
+    if part.exponents is not None:
+        e = values[4] if values is not None and len(values) > 4 else part.exponents[cuts]
+        return _superellipse_rings(
+            part, x, e, nseg, c, r, dc, dr, values is not None and area_rings
+        )
     theta = 2 * np.pi * np.arange(nseg) / nseg
     cos, sin = np.cos(theta)[None, :], np.sin(theta)[None, :]
     k = len(cuts)
@@ -212,7 +232,58 @@ def _rings(
     return pos @ part.rotation.T + part.translation, nrm @ part.rotation.T
 
 
-def _strip(spans: list[tuple[int, int]], n_rings: int, nseg: int) -> np.ndarray:
+def _superellipse_rings(part: Part, x, exponents, nseg: int, c, r, dc, dr, area_rings: bool):
+    """``_rings`` for a part with exponents: each ring the superellipse of its ``exponents`` n.
+
+    Vertex s of a ring sits at angle t = 2 pi (s + nseg / 8) / nseg, so with
+    nseg a multiple of 4 the four corners (t = 45 degrees + k 90) are vertices:
+    (y, z) = c + r * (sgn(cos t)|cos t|^(2/n), sgn(sin t)|sin t|^(2/n)). Normals
+    from the implicit form's gradient and the tube's slope along x, as for
+    ellipses (n = 2 gives the same vertices, turned by 45 degrees).
+    """
+    e = np.asarray(exponents, dtype=np.float64)[:, None]  # (k, 1)
+    t = 2 * np.pi * (np.arange(nseg) + nseg / 8) / nseg
+    cos, sin = np.cos(t)[None, :], np.sin(t)[None, :]
+    cp = np.sign(cos) * np.abs(cos) ** (2 / e)  # (k, nseg)
+    sp = np.sign(sin) * np.abs(sin) ** (2 / e)
+    if area_rings:  # the polygon through the ring's vertices has the superellipse's area
+        poly = 0.5 * np.abs((cp * np.roll(sp, -1, 1) - np.roll(cp, -1, 1) * sp).sum(axis=1))
+        exact = 4 * gamma(1 + 1 / e[:, 0]) ** 2 / gamma(1 + 2 / e[:, 0])
+        grow = np.sqrt(exact / np.maximum(poly, 1e-300))[:, None]
+        r, dr = r * grow, dr * grow
+    k = len(x)
+    pos = np.empty((k, nseg, 3))
+    pos[..., 0] = x[:, None]
+    pos[..., 1] = c[:, :1] + r[:, :1] * cp
+    pos[..., 2] = c[:, 1:] + r[:, 1:] * sp
+    ny = r[:, 1:] * np.sign(cos) * np.abs(cos) ** (2 - 2 / e)  # in-plane normal, unnormalised
+    nz = r[:, :1] * np.sign(sin) * np.abs(sin) ** (2 - 2 / e)
+    d_theta = np.stack([np.zeros((k, nseg)), -nz, ny], -1)
+    d_x = np.stack([np.ones((k, nseg)), dc[:, :1] + dr[:, :1] * cp, dc[:, 1:] + dr[:, 1:] * sp], -1)
+    nrm = np.cross(d_theta, d_x).reshape(-1, 3)
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+    return pos.reshape(-1, 3) @ part.rotation.T + part.translation, nrm @ part.rotation.T
+
+
+def _with_caps(part: Part, pos: np.ndarray, nrm: np.ndarray, nseg: int):
+    """Rings plus, for a part with exponents, copies of its end rings facing along the axis.
+
+    A box's end face shaded with its ring's side normals shows a false fold;
+    a man-made part's caps get vertices of their own with flat normals.
+    Returns positions, normals and the caps' ring indices (None: the end rings).
+    """
+    if part.exponents is None:
+        return pos, nrm, None
+    k = len(pos) // nseg
+    axis = part.rotation[:, 0]
+    pos = np.concatenate([pos, pos[:nseg], pos[-nseg:]])
+    nrm = np.concatenate([nrm, np.tile(-axis, (nseg, 1)), np.tile(axis, (nseg, 1))])
+    return pos, nrm, (k, k + 1)
+
+
+def _strip(
+    spans: list[tuple[int, int]], n_rings: int, nseg: int, caps: tuple[int, int] | None = None
+) -> np.ndarray:
     """One triangle strip (glTF mode 5) for a tube over ring spans, with both caps.
 
     Pieces: the start cap, one band per d-cylinder, the end cap. Each piece
@@ -230,8 +301,8 @@ def _strip(spans: list[tuple[int, int]], n_rings: int, nseg: int) -> np.ndarray:
             zig.append(nseg - k)
     zig = np.array(zig[:nseg])
     neg = (-zig) % nseg  # mirrored zig-zag: the opposite winding
-    last = (n_rings - 1) * nseg
-    pieces = [neg]  # start cap faces -x
+    first, last = (0, (n_rings - 1) * nseg) if caps is None else (caps[0] * nseg, caps[1] * nseg)
+    pieces = [first + neg]  # start cap faces -x
     wrap = np.append(s, 0)
     for i, j in spans:
         band = np.empty(2 * (nseg + 1), np.int64)
