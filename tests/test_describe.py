@@ -204,8 +204,10 @@ def test_curved_parts_stay_ellipses():
 
 def test_cube_thumbnail_reaches_its_corners(tmp_path):
     """The baked rings of a cube's LOD: on the cube's faces, with a vertex at each corner."""
+    import jsonschema
     from helpers import assert_valid, write_obj
 
+    from gltf_thumbs.gltf.glb import read_glb
     from gltf_thumbs.pipeline import convert, regenerate
 
     mesh, faces = _boxes("cube")
@@ -214,6 +216,9 @@ def test_cube_thumbnail_reaches_its_corners(tmp_path):
     again = regenerate(out, tmp_path / "again.glb", lods=(7,))  # the exponents are stored
     assert again.glb == r.glb
     assert_valid(out)
+    extras = read_glb(out).gltf["extras"]["gltf_thumbs"]
+    assert "exponents" in extras
+    jsonschema.validate(extras, {**_schema(), "$ref": "#/$defs/parts"})
     [(_, pos, _, strip)] = r.geometry.lod(7)
     local = np.abs((pos[np.unique(strip)] - mesh.vertices.mean(axis=0)) @ faces.T)  # cube frame
     assert local.max() < 0.52  # nothing far outside the cube (half-size 0.5)
@@ -221,3 +226,11 @@ def test_cube_thumbnail_reaches_its_corners(tmp_path):
     assert np.median(on_face) > 0.48
     corners = (local > 0.47).all(axis=1)
     assert corners.sum() >= 8
+
+
+def _schema() -> dict:
+    import json
+    from importlib import resources
+
+    path = resources.files("gltf_thumbs").joinpath("gltf/schema/gltf_thumbs-2.0.0.schema.json")
+    return json.loads(path.read_text())

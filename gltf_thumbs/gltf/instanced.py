@@ -75,7 +75,8 @@ def fit_instances(
     """
     tapers = np.asarray(options.tapers, np.float64)
     grow = np.sqrt((2 * np.pi / nseg) / np.sin(2 * np.pi / nseg)) if options.area_rings else 1.0
-    fits, geo = [], []
+    box_grow = _box_grow(nseg) if options.area_rings else 1.0
+    fits, geo, boxes = [], [], []
     for c in thumbnail.cylinders:
         part = descriptor.parts[c.part]
         sl = slice(c.first, c.last + 1)
@@ -87,12 +88,14 @@ def fit_instances(
         u = (part.slice_x()[sl] - xa) / (xb - xa)
         centres, radii = part.centers[sl], part.radii[sl]
         slope, icpt = np.polyfit(u, centres, 1) if len(u) > 1 else (np.zeros(2), centres[0])
-        fits.append(_fit_profiles(u, radii * grow, tapers))
+        box = part.exponents is not None and float(part.exponents[sl].mean()) >= BOX_EXPONENT
+        fits.append(_fit_profiles(u, radii * (box_grow if box else grow), tapers))
         geo.append((part, xa, xb, slope, icpt))
+        boxes.append(box)
     classes = _choose_classes(np.array([[f[0] for f in fc] for fc in fits]).reshape(len(fits), -1),
                               -(-len(fits) // max(options.per_class, 1)))  # fmt: skip
     rows = []
-    for c, fc, (part, xa, xb, slope, icpt) in zip(thumbnail.cylinders, fits, geo):
+    for c, fc, (part, xa, xb, slope, icpt), box in zip(thumbnail.cylinders, fits, geo, boxes):
         k = min(classes, key=lambda j: fc[j][0])
         _, wide_first, ab = fc[k]
         mid = icpt + 0.5 * slope
@@ -107,6 +110,7 @@ def fit_instances(
         frame = part.rotation @ np.stack([e0, e1, np.cross(e0, e1)], axis=1)
         centre = part.rotation @ np.array([(xa + xb) / 2, mid[0], mid[1]]) + part.translation
         half = 0.5 * np.linalg.norm(axis)
+        k += len(tapers) if box else 0  # a man-made part's d-cylinder: the box of that taper
         rows.append((c.part, k, centre, _quaternion(frame), (half, ab[0], ab[1])))
     part, cls, t, q, s = zip(*rows)  # a thumbnail has at least one d-cylinder
     return Instances(thumbnail.budget, np.array(part), np.array(cls), np.array(t), np.array(q),
@@ -152,12 +156,43 @@ def _quaternion(m: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
-def unit_frustum(taper: float, nseg: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+# a d-cylinder of a part whose slices' mean superellipse exponent (stages/man_made.py)
+# reaches this is drawn as a box frustum (exponent BOX_DRAWN, a vertex at each corner)
+BOX_EXPONENT, BOX_DRAWN = 8.0, 40.0
+
+
+def _box_ring(nseg: int) -> tuple[np.ndarray, np.ndarray]:
+    """(y, z) of the unit superellipse ring of exponent BOX_DRAWN, corners at 45 + k 90 deg."""
+    t = 2 * np.pi * (np.arange(nseg) + nseg / 8) / nseg
+    return (np.sign(np.cos(t)) * np.abs(np.cos(t)) ** (2 / BOX_DRAWN),
+            np.sign(np.sin(t)) * np.abs(np.sin(t)) ** (2 / BOX_DRAWN))  # fmt: skip
+
+
+def _box_grow(nseg: int) -> float:
+    """Radius factor that gives the box ring's polygon the area of the box of its radii."""
+    y, z = _box_ring(nseg)
+    return float(np.sqrt(4 / (0.5 * abs((y * np.roll(z, -1) - np.roll(y, -1) * z).sum()))))
+
+
+def unit_frustum(
+    taper: float, nseg: int, box: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(positions (2 nseg, 3), normals (2 nseg, 3), strip) of the unit frustum of ``taper``.
 
     Ring 0 at x = -1 with radius 1, ring 1 at x = +1 with radius ``taper``;
     normals those of the frustum's side (the caps reuse the end rings).
+    ``box``: rings of the box superellipse (``_box_ring``) instead of circles.
     """
+    if box:
+        cos, sin = _box_ring(nseg)
+        pos = np.concatenate([np.stack([-np.ones(nseg), cos, sin], 1),
+                              np.stack([np.ones(nseg), taper * cos, taper * sin], 1)])  # fmt: skip
+        g = 2 - 2 / BOX_DRAWN  # the implicit form's gradient, as geometry._superellipse_rings
+        ring = np.stack([np.full(nseg, (1 - taper) / 2), np.sign(cos) * np.abs(cos) ** (g / (2 / BOX_DRAWN)),
+                         np.sign(sin) * np.abs(sin) ** (g / (2 / BOX_DRAWN))], 1)  # fmt: skip
+        nrm = np.concatenate([ring, ring])
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+        return pos, nrm, tube_strip([(0, 1)], 2, nseg)
     theta = 2 * np.pi * np.arange(nseg) / nseg
     cos, sin = np.cos(theta), np.sin(theta)
     pos = np.concatenate([np.stack([-np.ones(nseg), cos, sin], 1),
@@ -212,7 +247,9 @@ def instanced_glb_bytes(
 def _scenes(gltf: dict, blob: Blob, thumbs, lods: list[Instances], options, store_descriptor):
     """The unit frustums, one scene per LOD with a node per taper class, the instance data."""
     used = sorted({int(k) for lod in lods for k in lod.taper_class})
-    mesh_of = _unit_meshes(gltf, blob, [options.tapers[k] for k in used], options.nseg)
+    n_tapers = len(options.tapers)
+    mesh_of = _unit_meshes(gltf, blob, [(options.tapers[k % n_tapers], k >= n_tapers) for k in used],
+                           options.nseg)  # fmt: skip
     mesh_of = dict(zip(used, mesh_of))
     chunks: list[bytes] = []  # the instance bufferView, filled below
     view = len(blob.views)
@@ -240,11 +277,11 @@ def _scenes(gltf: dict, blob: Blob, thumbs, lods: list[Instances], options, stor
     blob.data.extend(raw)
 
 
-def _unit_meshes(gltf: dict, blob: Blob, tapers: list[float], nseg: int) -> list[int]:
-    """One mesh per taper: the unit frustums share one quantized vertex accessor pair."""
+def _unit_meshes(gltf: dict, blob: Blob, classes: list[tuple[float, bool]], nseg: int) -> list[int]:
+    """One mesh per (taper, box) class: the unit frustums share one quantized vertex accessor pair."""
     rows, strips = [], []
-    for i, taper in enumerate(tapers):
-        pos, nrm, strip = unit_frustum(taper, nseg)
+    for i, (taper, box) in enumerate(classes):
+        pos, nrm, strip = unit_frustum(taper, nseg, box)
         row = np.zeros((len(pos), 8), np.int8)  # byte x, y, z, pad, normal x, y, z, pad
         row[:, 0:3] = np.clip(np.round(pos * 127), -127, 127)
         row[:, 4:7] = np.clip(np.round(nrm * 127), -127, 127)
