@@ -44,7 +44,8 @@ def flat_frame(
     if not len(w) or w.sum() <= 0:
         return None
     canon = nrm * np.sign(nrm[np.arange(len(nrm)), np.abs(nrm).argmax(axis=1)])[:, None]
-    _, group = np.unique(np.round(canon * 50).astype(np.int64), axis=0, return_inverse=True)
+    q = np.round(canon * 50).astype(np.int64) + 50  # 0..100 per component
+    _, group = np.unique((q[:, 0] * 101 + q[:, 1]) * 101 + q[:, 2], return_inverse=True)
     if np.bincount(group.ravel(), weights=w).max() < 0.1 * w.sum():
         return None
     from trimesh.bounds import oriented_bounds
