@@ -34,12 +34,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _quality_alts as qa  # noqa: E402
 import _quality_metrics as qm  # noqa: E402
 
-from gltf_thumbs.stages.geometry import strip_to_triangles  # noqa: E402
 from gltf_thumbs.gltf.glb import glb_bytes  # noqa: E402
 from gltf_thumbs.gltf.instanced import instanced_glb_bytes  # noqa: E402
-from gltf_thumbs.renderer import load_model  # noqa: E402
 from gltf_thumbs.options import Options, with_preset  # noqa: E402
 from gltf_thumbs.pipeline import convert  # noqa: E402
+from gltf_thumbs.renderer import load_model  # noqa: E402
+from gltf_thumbs.stages.geometry import strip_to_triangles  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "_out" / "quality"
 LODS = (7, 20, 50)

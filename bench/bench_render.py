@@ -61,6 +61,7 @@ def main() -> None:
     args = ap.parse_args()
     t0 = time.perf_counter()
     from gltf_thumbs.renderer import backend as render_backend
+
     render_backend.choose(args.backend)
     import pyrender  # noqa: F401
 

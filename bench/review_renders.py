@@ -51,9 +51,8 @@ def main() -> None:
     from PIL import Image
 
     from gltf_thumbs.pipeline import convert
-    from gltf_thumbs.renderer import RenderOptions, render_model
+    from gltf_thumbs.renderer import RenderOptions, load_model, render_model
     from gltf_thumbs.renderer.fallbacks import write_fallbacks
-    from gltf_thumbs.renderer import load_model
 
     corpus = Path(args.corpus)
     models = {m: MODELS.get(m, "+y") for m in args.models} if args.models else MODELS

@@ -14,14 +14,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .gltf import codec
+from .gltf.glb import glb_bytes, read_glb, write_atomic
+from .gltf.instanced import instanced_files
+from .options import DEFAULT_LODS, EXTRAS_KEY, Options, apply_settings, parse_lods, settings_of  # noqa: F401 (parse_lods: API)
 from .stages.approximate import approximate
 from .stages.decompose.core import decompose
 from .stages.describe import describe
 from .stages.geometry import build_geometry
-from .gltf.glb import glb_bytes, read_glb, write_atomic
-from .gltf.instanced import instanced_files
 from .stages.load import load_mesh
-from .options import DEFAULT_LODS, EXTRAS_KEY, Options, apply_settings, parse_lods, settings_of  # noqa: F401 (parse_lods: API)
 from .types import Decomposition, Geometry, Mesh, PartsDescriptor
 
 
