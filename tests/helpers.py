@@ -53,27 +53,29 @@ def write_obj(path: Path, vertices: np.ndarray, faces: np.ndarray) -> Path:
 
 
 def elliptic_cylinder(a: float, b: float, length: float, n_around: int = 96, n_along: int = 40):
-    """A closed elliptic cylinder along x with semi-axes a (y) and b (z)."""
-    import trimesh
-
+    """A closed elliptic cylinder along x with semi-axes a (y) and b (z), wound outward."""
     t = np.linspace(0, 2 * np.pi, n_around, endpoint=False)
     xs = np.linspace(-length / 2, length / 2, n_along)
     ring = np.stack([np.cos(t) * a, np.sin(t) * b], 1)
     v = np.concatenate([np.column_stack([np.full(n_around, x), ring]) for x in xs])
-    faces = []
-    for i in range(n_along - 1):
-        for j in range(n_around):
-            p, q = i * n_around + j, i * n_around + (j + 1) % n_around
-            faces += [[p, q + n_around, q], [p, p + n_around, q + n_around]]
     v = np.vstack([v, [[-length / 2, 0, 0], [length / 2, 0, 0]]])
-    c0, c1 = len(v) - 2, len(v) - 1
-    last = (n_along - 1) * n_around
-    for j in range(n_around):
-        faces.append([c0, (j + 1) % n_around, j])
-        faces.append([c1, last + j, last + (j + 1) % n_around])
-    m = trimesh.Trimesh(v, np.array(faces), process=False)
-    trimesh.repair.fix_normals(m)
-    return np.asarray(m.vertices), np.asarray(m.faces)
+    i, j = np.divmod(np.arange((n_along - 1) * n_around), n_around)
+    p, q = i * n_around + j, i * n_around + (j + 1) % n_around
+    sides = np.stack([q, q + n_around, p, q + n_around, p + n_around, p], 1).reshape(-1, 3)
+    j = np.arange(n_around)
+    c0, c1, last = len(v) - 2, len(v) - 1, (n_along - 1) * n_around
+    ends = [
+        np.full(n_around, c0),
+        (j + 1) % n_around,
+        j,
+        np.full(n_around, c1),
+        last + j,
+        last + (j + 1) % n_around,
+    ]
+    f = np.concatenate([sides, np.stack(ends, 1).reshape(-1, 3)])
+    e1, e2 = v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]
+    assert np.einsum("ij,ij->", v[f[:, 0]], np.cross(e1, e2)) > 0  # positive volume: outward
+    return v, f
 
 
 @lru_cache(maxsize=1)
