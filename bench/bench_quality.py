@@ -259,7 +259,8 @@ def plot(rows: list[dict], path: Path) -> None:
                     )
             if pts:
                 x, y = zip(*pts)
-                ax.plot(x, y, "o-", label=method, lw=2.5 if method.startswith("ours") else 1.2)
+                style = "s-" if method == "ours-instanced" else "o-"  # the colour cycle repeats
+                ax.plot(x, y, style, label=method, lw=2.5 if method.startswith("ours") else 1.2)
         sweep = [[r for r in rows if r["method"] == "qem sweep" and r.get("n") == n] for n in SWEEP]
         sweep = [
             (np.mean([r["bytes"] for r in rs]) / 1024, np.nanmean([r[metric] for r in rs]))
