@@ -66,6 +66,11 @@ golden: setup ## re-render golden/ (after an intended change of the geometry or 
 bench-render: setup ## time a 12-frame 256 px turntable of 50-cylinder thumbnails (target: 1 s)
 	$(PY) bench/bench_render.py
 
+.PHONY: bench-size
+bench-size: setup ## time and peak memory of convert against face count, 50 k to 13 M faces (plot in bench/_out/size)
+	VENV=$(VENV) EXTRAS=test,bench bash scripts/setup.sh  # matplotlib for the plot
+	$(PY) bench/bench_size.py
+
 .PHONY: bench-gallery vendor-three
 bench-gallery: setup ## time 10/50/100 turnable thumbnails on one gallery page in headless Chromium, and its memory
 	$(PY) bench/bench_gallery.py

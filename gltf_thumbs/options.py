@@ -18,8 +18,15 @@ EXTRAS_KEY = "gltf_thumbs"
 
 @dataclass(frozen=True)
 class LoadOptions:
-    max_faces: int = 2_000_000  # refuse larger inputs rather than run for minutes
-    max_file_bytes: int = 512 * 1024 * 1024
+    # inputs of more faces are simplified (QEM) to simplify_to faces, once,
+    # before decomposition (200k: decompose + describe take 0.9 s there; see
+    # docs/decisions/load.md); 0 = never
+    simplify_above: int = 200_000
+    simplify_to: int = 100_000
+    # a model thinner than this share of its diagonal becomes a slab this thick
+    # (0.005: the 0.63% tray of the real/ corpus stays as it is)
+    flat_thickness: float = 0.005
+    max_file_bytes: int = 2 * 1024 * 1024 * 1024
     # a model made of more pieces than this, none of them dominant, is refused
     max_pieces: int = 5000
 

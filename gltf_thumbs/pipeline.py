@@ -148,12 +148,15 @@ def split_path(out: str | os.PathLike, budget: int) -> Path:
 
 def source_info(path: str | os.PathLike, mesh: Mesh) -> dict:
     digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    return {
+    info = {
         "name": Path(path).name,
         "sha256": digest,
         "faces": int(len(mesh.faces)),
         "vertices": int(len(mesh.vertices)),
     }
+    if mesh.notes:  # what loading changed (a flat model thickened, a huge one simplified)
+        info["notes"] = list(mesh.notes)
+    return info
 
 
 def _write_outputs(out, data, geometry, source, options: Options, descriptor) -> dict[int, str]:

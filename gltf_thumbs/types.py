@@ -19,11 +19,14 @@ class Mesh:
     vertices : (n, 3) float64
     faces    : (m, 3) int64, indices into ``vertices``
     source   : path the mesh was read from ("" when generated)
+    notes    : what loading changed to make it usable (a flat model thickened,
+               a huge one simplified), one sentence each, for ``inspect``
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     source: str = ""
+    notes: tuple[str, ...] = ()
 
     @property
     def bounds(self) -> np.ndarray:

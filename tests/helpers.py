@@ -83,3 +83,40 @@ def figure() -> tuple[np.ndarray, np.ndarray]:
     from gltf_thumbs.example import figure_mesh
 
     return figure_mesh()
+
+
+def blob(n: int, bumps: int = 6, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A closed bumpy sphere of 12 n^2 triangles (a cube's six n x n grids
+    pushed onto a sphere, radius 1 +- 0.3): a scan-like mesh of any size.
+
+    vertices : (6 (n+1)^2, 3) float64, seams duplicated bit-exactly (a loader
+               that merges coincident vertices closes them)
+    faces    : (12 n^2, 3) int64, outward
+    """
+    rng = np.random.default_rng(seed)
+    centres = rng.normal(size=(bumps, 3))
+    centres /= np.linalg.norm(centres, axis=1, keepdims=True)
+    t = np.linspace(-1.0, 1.0, n + 1)
+    u, w = (a.ravel() for a in np.meshgrid(t, t, indexing="ij"))
+    one = np.ones_like(u)
+    grids = []
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            cols = [u, w]
+            cols.insert(axis, sign * one)
+            g = np.column_stack(cols)
+            grids.append(g)
+    v = np.concatenate(grids)
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    v *= (1.0 + 0.3 * np.exp(-6.0 * (1.0 - v @ centres.T)).sum(axis=1))[:, None]
+    i, j = (a.ravel() for a in np.meshgrid(np.arange(n), np.arange(n), indexing="ij"))
+    a = i * (n + 1) + j
+    quad = np.stack([a, a + n + 1, a + n + 2, a + 1], axis=1)
+    cell = np.concatenate([quad[:, [0, 1, 2]], quad[:, [0, 2, 3]]])
+    faces = np.concatenate([cell + k * (n + 1) ** 2 for k in range(6)])
+    # orient outward: flip the triangles whose normal points at the centre
+    tri = v[faces]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    inward = (normal * tri.mean(axis=1)).sum(axis=1) < 0
+    faces[inward] = faces[inward][:, ::-1]
+    return v, faces.astype(np.int64)

@@ -3,7 +3,7 @@
 Everything runs for real: worker subprocesses with their limits, the CLI as
 a subprocess killed with SIGKILL, a ``dask scheduler`` and ``dask worker``
 started on 127.0.0.1. Models are generated (elliptic cylinders, the example
-figure, a flat square, garbage); the corpus test skips without the corpus.
+figure, a line (no surface), garbage); the corpus test skips without the corpus.
 """
 
 from __future__ import annotations
@@ -44,16 +44,16 @@ def _cylinder(path: Path, a: float, b: float, length: float) -> Path:
 
 
 def make_library(root: Path, n_good: int = 6, figure: Path | None = None) -> Path:
-    """root/{a,b/c}/cyl*.obj, a flat square, a garbage file; returns root."""
+    """root/{a,b/c}/cyl*.obj, a line (no surface), a garbage file; returns root."""
     for i in range(n_good):
         sub = root / ("a" if i % 2 else "b/c")
         sub.mkdir(parents=True, exist_ok=True)
         _cylinder(sub / f"cyl{i}.obj", 0.2 + 0.05 * i, 0.15 + 0.02 * i, 1.0 + 0.3 * i)
     if figure is not None:
         (root / "figure.obj").write_bytes(figure.read_bytes())
-    flat = root / "bad" / "flat.obj"
-    flat.parent.mkdir(parents=True, exist_ok=True)
-    write_obj(flat, np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float),
+    line = root / "bad" / "line.obj"
+    line.parent.mkdir(parents=True, exist_ok=True)
+    write_obj(line, np.array([[0, 0, 0], [1, 1, 0], [2, 2, 0], [3, 3, 0]], float),
               np.array([[0, 1, 2], [0, 2, 3]]))  # fmt: skip
     (root / "bad" / "garbage.off").write_bytes(b"OFF\nthis is not a mesh\n")
     (root / "notes.txt").write_text("not a model")
@@ -213,7 +213,7 @@ def test_discover_folder_and_list(tmp_path, library):
     root, sources = batch.discover(library)
     rels = [s.rel for s in sources]
     assert rels == sorted(rels) and "notes.txt" not in rels and "figure.obj" in rels
-    assert {s.base for s in sources} >= {"a/cyl1", "b/c/cyl0", "bad/flat"}
+    assert {s.base for s in sources} >= {"a/cyl1", "b/c/cyl0", "bad/line"}
     # a list file: relative to its folder, comments and blanks ignored; stems that clash keep extensions
     (tmp_path / "m").mkdir()
     for name in ("x.obj", "x.off"):
@@ -241,7 +241,8 @@ def test_batch_index_and_incremental(tmp_path, library):
             r[0]: r[1:]
             for r in db.execute("SELECT source, status, error_kind, error, glb FROM models")
         }
-        assert rows["bad/flat.obj"][:2] == ("failed", "input") and "flat" in rows["bad/flat.obj"][2]
+        assert rows["bad/line.obj"][:2] == ("failed", "input")
+        assert "no surface" in rows["bad/line.obj"][2]
         assert rows["bad/garbage.off"][:2] == ("failed", "input")
         assert rows["a/cyl1.obj"] == ("done", None, None, "a/cyl1.glb")
         assert rows["figure.obj"][0] == "done"
@@ -301,7 +302,7 @@ def test_cli_summary_exit_codes_and_list_file(tmp_path, library):
     run = subprocess.run([*CLI, "batch", str(library), "-o", str(out), "-j", "2", "--lods", "5,15"],
                          capture_output=True, text=True, timeout=180)  # fmt: skip
     assert run.returncode == 1, run.stderr  # some models failed
-    assert "failed: bad/flat.obj: " in run.stderr and "Traceback" not in run.stderr
+    assert "failed: bad/line.obj: " in run.stderr and "Traceback" not in run.stderr
     assert "converted 7, skipped 0, failed 2 of 9 models" in run.stdout
     run = subprocess.run([*CLI, "batch", str(library), "-o", str(out), "--lods", "5,15"],
                          capture_output=True, text=True, timeout=60)  # fmt: skip
@@ -571,18 +572,15 @@ def test_dask_cluster_on_loopback(tmp_path, library):
 
 @pytest.mark.slow
 @pytest.mark.corpus
-def test_corpus_sample_records_the_flat_model_as_failed(tmp_path):
+def test_corpus_sample_converts_the_flat_model(tmp_path):
     corpus = corpus_or_skip()
     listing = tmp_path / "list.txt"
     listing.write_text(
         "\n".join(str(corpus / p) for p in ("misc/woody.obj", "misc/spot.obj", "psb/off/1.off"))
     )
     summary = batch.run_batch(listing, tmp_path / "out", Options(), workers=2)
-    assert (summary.converted, summary.failed) == (2, 1)
+    assert (summary.converted, summary.failed) == (3, 0)
     with Index(tmp_path / "out") as index:
         rows = {r[0]: r[1:] for r in index.db.execute("SELECT source, status, error FROM models")}
-    assert rows["misc/woody.obj"] == (
-        "failed",
-        "is flat: all its points lie in one plane, it has no volume to show",
-    )
+    assert rows["misc/woody.obj"] == ("done", None)  # flat: a slab now
     assert rows["psb/off/1.off"][0] == rows["misc/spot.obj"][0] == "done"

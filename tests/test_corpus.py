@@ -14,8 +14,9 @@ from gltf_thumbs.pipeline import convert
 
 pytestmark = [pytest.mark.corpus, pytest.mark.slow]
 
-# models that are truly unusable, and the reason they must give
-UNUSABLE = {"misc/woody.obj": "flat"}
+# models that are truly unusable, and the reason they must give (none: the flat
+# misc/woody.obj is a slab since flat models are thickened)
+UNUSABLE: dict[str, str] = {}
 
 
 def test_whole_corpus_converts_and_validates(tmp_path):

@@ -63,9 +63,13 @@ CASES = {
         lambda d: put(d / "oor.off", OFF_TETRA.format(x=1, i=9)),
         "out of range",
     ),
-    "flat": (
-        lambda d: put(d / "flat.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n"),
-        "flat",
+    "line": (
+        lambda d: put(d / "line.obj", "v 0 0 0\nv 1 1 1\nv 2 2 2\nv 3 3 3\nf 1 2 3\nf 2 3 4\n"),
+        "no surface",
+    ),
+    "zero area": (
+        lambda d: put(d / "za.obj", TETRA.format(x=1).split("f")[0] + "f 1 1 2\nf 3 4 4\n"),
+        "every face has zero area",
     ),
 }
 
@@ -224,3 +228,76 @@ def test_real_binary_one_line_no_traceback(tmp_path):
 def test_input_error_is_one_line():
     e = InputError("a.obj", "first\nsecond")
     assert "\n" not in str(e)
+
+
+def _box_gltf(folder):
+    import trimesh
+
+    trimesh.creation.box().export(folder / "box.gltf")
+    return json.loads((folder / "box.gltf").read_text())
+
+
+def _set(doc, path, value):
+    """doc with the field at ``path`` ('meshes.0.primitives') set (None: deleted)."""
+    *keys, last = [int(k) if k.isdigit() else k for k in path.split(".")]
+    node = doc
+    for k in keys:
+        node = node[k]
+    if value is None:
+        del node[last]
+    else:
+        node[last] = value
+    return doc
+
+
+# field -> value -> words of the one-line reason (the field's JSON path first)
+BAD_GLTF = [
+    ("buffers.0.uri", "BoxTextured0.bin", ["buffers[0] file 'BoxTextured0.bin' is missing"]),
+    ("meshes.0.primitives.0.attributes", "POSITION", ["meshes[0].primitives[0].attributes", "the string"]),
+    ("meshes.0", "mesh", ["meshes[0] is the string \"mesh\", not an object"]),
+    ("meshes.0.primitives.0.attributes.POSITION", "1", ["attributes.POSITION", "not an index"]),
+    ("meshes.0.primitives.0.indices", 77, ["primitives[0].indices is 77", "accessors has 2"]),
+    ("accessors.0.count", 1000, ["accessors[0] needs", "bufferViews[0]"]),
+    ("accessors.0.componentType", 9999, ["accessors[0].componentType is 9999"]),
+    ("nodes.0.matrix", "identity", ["nodes[0].matrix", "not 16 numbers"]),
+    ("nodes.0.children", "abc", ["nodes[0].children", "not an array"]),
+    ("scenes", {"a": 1}, ["'scenes' is an object, not an array"]),
+    ("bufferViews.0.byteLength", 1e9, ["bufferViews[0].byteLength", "whole number"]),
+    ("buffers.0.byteLength", 10**6, ["buffers[0] holds", "less than its byteLength"]),
+    ("materials", ["red"], ["materials[0] is the string"]),
+    ("meshes.0.primitives.0.material", 5, ["primitives[0].material is 5"]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("field,value,words", BAD_GLTF, ids=[c[0] for c in BAD_GLTF])
+def test_malformed_gltf_names_the_field(tmp_path, field, value, words):
+    doc = _set(_box_gltf(tmp_path), field, value)
+    src = tmp_path / "bad.gltf"
+    src.write_text(json.dumps(doc))
+    out = tmp_path / "o.glb"
+    result = run_convert(src, out)
+    assert_clean_failure(result, out, "bad.gltf", "is not valid glTF", *words)
+    for bare in ("Error", "object has no attribute", "list index", "reshape", "sequence element"):
+        assert bare not in result.output
+
+
+def test_malformed_glb_bin_chunk_short(tmp_path):
+    """A glb whose buffer declares more bytes than its BIN chunk holds."""
+    import trimesh
+
+    from gltf_thumbs.gltf.container import pack_glb, unpack_glb
+
+    doc, blob = unpack_glb(trimesh.creation.box().export(file_type="glb"))
+    doc["buffers"][0]["byteLength"] = len(blob) + 4096
+    src = put(tmp_path / "short.glb", pack_glb(doc, blob))
+    out = tmp_path / "o.glb"
+    assert_clean_failure(run_convert(src, out), out, "short.glb", "buffers[0] holds")
+
+
+def test_reader_failure_is_not_bare_exception_text(tmp_path):
+    """A file the format's reader chokes on gets a sentence, not the exception."""
+    src = put(tmp_path / "broken.ply", "ply\nformat ascii 1.0\nelement vertex two\nend_header\n")
+    out = tmp_path / "o.glb"
+    result = run_convert(src, out)
+    assert_clean_failure(result, out, "broken.ply", "could not be read as PLY")
+    assert "malformed" in result.output or "missing" in result.output

@@ -82,6 +82,8 @@ def convert(
                 f"{result.descriptor.parts.__len__()} parts; d-cylinders {counts}; "
                 f"{result.timings['total']:.2f} s)"
             )
+            for note in result.mesh.notes:
+                typer.echo(f"  note: {note}")
             for t in result.geometry.thumbnails:
                 if t.parts_dropped:
                     typer.echo(
@@ -171,6 +173,8 @@ def inspect(
         typer.echo(
             "  instanced (EXT_mesh_gpu_instancing): one instance of a unit frustum per d-cylinder"
         )
+    for note in info["source"].get("notes", []):
+        typer.echo(f"  note: {note}")
     for lod in info["lods"]:
         n_dropped = len(lod["parts_dropped"])
         dropped = f", dropped {n_dropped} part{'s' * (n_dropped != 1)}" if n_dropped else ""

@@ -8,11 +8,15 @@ Design:
 - Faces keep their order and count (``process=False``), so a per-face label
   file lines up with the input's faces (the Princeton ``.seg`` format).
   Coincident vertices are merged by exact position only, which connects the
-  triangle soups of STL files without moving or dropping any face.
+  triangle soups of STL files without moving or dropping any face. Two
+  exceptions, each recorded in ``Mesh.notes``: a flat model becomes a slab
+  (its faces first, then the added ones) and one above
+  ``simplify_above`` faces is simplified by QEM (``solid.py``).
 - Everything wrong with the input becomes an ``InputError`` with a one-line
   reason: checks that are cheap and precise run before trimesh (existence,
-  size, extension, magic bytes, glTF resource URIs), the rest after it
-  (no faces, non-finite values, indices out of range, flat, too many pieces).
+  size, extension, magic bytes, glTF resource URIs and structure), the rest
+  after it (no faces, non-finite values, indices out of range, no surface,
+  too many pieces). Decisions and numbers: docs/decisions/load.md.
 - glTF resources are checked before anything is read: a buffer or image URI
   that is absolute, has a scheme (http:, file:, ...) or resolves outside the
   file's folder is refused, so a hostile asset cannot make us read
@@ -31,9 +35,12 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from ..errors import InputError
-from ..gltf.container import unpack_glb
+from ..gltf.container import read_gltf, unpack_glb
 from ..options import LoadOptions
 from ..types import Mesh
+from .gltf_check import check_gltf_structure
+from .readers import read_fast
+from .solid import simplify, thicken_flat
 
 # extension -> trimesh file_type; the formats this tool accepts
 FORMATS = {
@@ -58,19 +65,20 @@ def load_mesh(path: str | os.PathLike, options: LoadOptions = LoadOptions()) -> 
     ext = _check_file(path, options)
     if ext in (".gltf", ".glb"):
         check_gltf_resources(path)
+        doc, blob = read_gltf(path)
+        check_gltf_structure(path, doc, None if blob is None else len(blob))
     vertices, faces = _read(path, ext)
     return validate_mesh(Mesh(vertices, faces, str(path)), options)
 
 
 def validate_mesh(mesh: Mesh, options: LoadOptions = LoadOptions()) -> Mesh:
-    """Check a mesh read or built elsewhere; returns it with merged vertices."""
+    """Check a mesh read or built elsewhere; returns it with merged vertices,
+    thickened where flat and simplified where huge (``Mesh.notes`` says so)."""
     src = mesh.source or "<mesh>"
     v = np.asarray(mesh.vertices, dtype=np.float64).reshape(-1, 3)
     f = np.asarray(mesh.faces).reshape(-1, 3) if np.size(mesh.faces) else np.zeros((0, 3), int)
     if len(f) == 0:
         raise InputError(src, "has no faces (a point cloud or an empty model)")
-    if len(f) > options.max_faces:
-        raise InputError(src, f"has {len(f)} faces, more than the limit of {options.max_faces}")
     if not np.issubdtype(f.dtype, np.integer):
         raise InputError(src, "has non-integer face indices")
     f = f.astype(np.int64)
@@ -78,16 +86,26 @@ def validate_mesh(mesh: Mesh, options: LoadOptions = LoadOptions()) -> Mesh:
         raise InputError(
             src, f"has face indices out of range (0..{len(v) - 1}, found {f.min()}..{f.max()})"
         )
-    used = v[np.unique(f)]
-    if not np.isfinite(used).all():
+    used = np.zeros(len(v), bool)
+    used[f.ravel()] = True
+    if not np.isfinite(v[used]).all():
         raise InputError(src, "has NaN or infinite vertex coordinates")
     v, f = _merge_vertices(v, f)
-    centered = v - v.mean(axis=0)
-    sv = np.linalg.svd(centered, compute_uv=False)
+    sv = np.linalg.svd(v - v.mean(axis=0), compute_uv=False)
     if sv[0] <= 0:
         raise InputError(src, "is degenerate: all vertices are in one point")
-    if sv[2] <= 1e-6 * sv[0]:
-        raise InputError(src, "is flat: all its points lie in one plane, it has no volume to show")
+    if sv[1] <= 1e-9 * sv[0]:
+        raise InputError(src, "has no surface: all its points lie on one line")
+    notes = list(mesh.notes)
+    if options.simplify_above and len(f) > options.simplify_above:
+        v, f, note = simplify(v, f, options.simplify_to)
+        v, f = _merge_vertices(v, f)
+        notes.append(note)
+    tri = v[f]
+    if not np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]).any():
+        raise InputError(src, "has no surface: every face has zero area")
+    v, f, note = thicken_flat(v, f, options.flat_thickness)
+    notes += [note] if note else []
     n_pieces, sizes = _pieces(f, len(v))
     if n_pieces > options.max_pieces and sizes.max() < 0.5 * len(f):
         raise InputError(
@@ -95,7 +113,7 @@ def validate_mesh(mesh: Mesh, options: LoadOptions = LoadOptions()) -> Mesh:
             f"is {n_pieces} disconnected pieces with none dominant (limit {options.max_pieces}); "
             "not a model that parts can describe",
         )
-    return Mesh(v, f, mesh.source)
+    return Mesh(v, f, mesh.source, tuple(notes))
 
 
 def _check_file(path: Path, options: LoadOptions) -> str:
@@ -180,17 +198,15 @@ def _gltf_json(path: Path) -> dict:
 
 
 def _read(path: Path, ext: str) -> tuple[np.ndarray, np.ndarray]:
-    if ext == ".off":
-        fast = _read_off_triangles(path)
-        if fast is not None:
-            return fast
+    fast = read_fast(path, ext)
+    if fast is not None:
+        return fast
     import trimesh
 
     try:
         loaded = trimesh.load(str(path), file_type=FORMATS[ext], process=False, force=None)
     except Exception as exc:  # trimesh raises many types for malformed files
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InputError(path, f"could not be read as {ext[1:].upper()}: {reason[:200]}") from None
+        raise InputError(path, f"could not be read as {ext[1:].upper()}: {_reason(exc)}") from None
     if isinstance(loaded, trimesh.Scene):
         meshes = []
         for name in loaded.graph.nodes_geometry:
@@ -213,52 +229,53 @@ def _read(path: Path, ext: str) -> tuple[np.ndarray, np.ndarray]:
     raise InputError(path, f"has no faces (trimesh read it as {type(loaded).__name__})")
 
 
-def _read_off_triangles(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
-    """Fast path for the common OFF file: all faces triangles, no comments.
-
-    trimesh's OFF reader takes ~0.12 s on a 30k-face file, a third of the
-    whole convert budget; this takes ~0.02 s. Returns None for anything
-    unusual, and trimesh reads it instead.
-    """
-    text = path.read_bytes()
-    if b"#" in text:
-        return None
-    tokens = text.split()
-    if not tokens or tokens[0].upper() != b"OFF" or len(tokens) < 4:
-        return None
-    try:
-        nv, nf = int(tokens[1]), int(tokens[2])
-        start = 4
-        end_v = start + 3 * nv
-        vertices = np.array(tokens[start:end_v], dtype=np.float64).reshape(nv, 3)
-        face_tokens = tokens[end_v : end_v + 4 * nf]
-        if len(face_tokens) != 4 * nf or len(tokens) != end_v + 4 * nf:
-            return None
-        faces = np.array(face_tokens, dtype=np.int64).reshape(nf, 4)
-    except ValueError:
-        return None
-    if nf == 0 or not (faces[:, 0] == 3).all():
-        return None
-    return vertices, faces[:, 1:]
+def _reason(exc: Exception) -> str:
+    """A reader's exception in the user's terms, never its bare text."""
+    if isinstance(exc, ImportError):
+        return f"reading it needs the Python package '{exc.name}' (make setup installs it)"
+    if isinstance(exc, FileNotFoundError) and exc.filename:
+        return f"a file it refers to is missing: '{Path(exc.filename).name}'"
+    if isinstance(exc, UnicodeDecodeError):
+        return "it is not text in any encoding the reader knows"
+    if isinstance(exc, MemoryError):
+        return "it needs more memory than this machine has"
+    return "its data is malformed (the reader could not parse it)"
 
 
 def _merge_vertices(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Merge vertices at exactly the same position; faces keep order and count.
 
     Unused vertices are dropped; the kept ones stay in first-use order.
-    Rows are compared as raw bytes (4x faster than ``np.unique(axis=0)``).
+    Rows are grouped by a 64-bit hash of their bytes, sorted once (5x faster
+    than ``np.unique`` over the raw rows), and the groups are checked to hold
+    equal rows; a hash collision falls back to the exact byte comparison.
     """
     vc = np.ascontiguousarray(v + 0.0)  # + 0.0 turns -0.0 into 0.0
+    bits = vc.view(np.uint64).reshape(-1, 3)
+    mix = np.array([0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9], np.uint64)
+    key = (bits[:, 0] * mix[0]) ^ (bits[:, 1] * mix[1]) ^ (bits[:, 2] * mix[2])
+    order = np.argsort(key, kind="stable")  # equal keys: the lowest index first
+    sorted_key = key[order]
+    new = np.ones(len(key), bool)
+    new[1:] = sorted_key[1:] != sorted_key[:-1]
+    first = np.empty(len(key), np.int64)
+    first[order] = order[new][np.cumsum(new) - 1]  # each row -> its group's first row
+    if not (bits[first] == bits).all():
+        first = _first_equal_row(vc)
+    faces = first[f]
+    used = np.zeros(len(vc), bool)
+    used[faces.ravel()] = True
+    keep = np.flatnonzero(used)  # representatives, in index (= first-use) order
+    rank = np.empty(len(vc), np.int64)
+    rank[keep] = np.arange(len(keep))
+    return vc[keep], rank[faces]
+
+
+def _first_equal_row(vc: np.ndarray) -> np.ndarray:
+    """(n,) int64: the lowest index of a row with the same bytes as each row."""
     key = vc.view(np.dtype((np.void, vc.dtype.itemsize * 3))).ravel()
     _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
-    faces = inverse.reshape(-1)[f]  # indices into the unique rows
-    used = np.zeros(len(first), bool)
-    used[faces.ravel()] = True
-    keep = np.flatnonzero(used)
-    keep = keep[np.argsort(first[keep], kind="stable")]  # first-use order
-    rank = np.empty(len(first), np.int64)
-    rank[keep] = np.arange(len(keep))
-    return vc[first[keep]], rank[faces]
+    return first[inverse.reshape(-1)]
 
 
 def _pieces(f: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray]:
