@@ -71,6 +71,10 @@ bench-size: setup ## time and peak memory of convert against face count, 50 k to
 	VENV=$(VENV) EXTRAS=test,bench bash scripts/setup.sh  # matplotlib for the plot
 	$(PY) bench/bench_size.py
 
+.PHONY: bench-colors
+bench-colors: setup ## colour error (mean CIE76 dE) of the coloured real/ models' thumbnails, source colours vs the palette
+	$(PY) bench/bench_colors.py --corpus $(CORPUS)
+
 .PHONY: bench-gallery vendor-three
 bench-gallery: setup ## time 10/50/100 turnable thumbnails on one gallery page in headless Chromium, and its memory
 	$(PY) bench/bench_gallery.py

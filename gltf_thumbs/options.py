@@ -209,6 +209,10 @@ class InstancedOptions:
 @dataclass(frozen=True)
 class WriteOptions:
     split: bool = False  # also write one glb per LOD
+    # part colours: "source" = each part's colour from the source's materials,
+    # textures or vertex colours (averaged by area), where it has any, else the
+    # palette; "parts" = the palette (grey body, a colour per part)
+    colors: str = "source"
 
 
 @dataclass(frozen=True)

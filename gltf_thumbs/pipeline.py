@@ -10,14 +10,16 @@ from __future__ import annotations
 import hashlib
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from .errors import InputError
 from .gltf import codec
 from .gltf.glb import glb_bytes, read_glb, write_atomic
 from .gltf.instanced import instanced_files
 from .options import DEFAULT_LODS, EXTRAS_KEY, Options, apply_settings, parse_lods, settings_of  # noqa: F401 (parse_lods: API)
 from .stages.approximate import approximate
+from .stages.colors import part_colors
 from .stages.decompose.core import decompose
 from .stages.describe import describe
 from .stages.geometry import build_geometry
@@ -71,6 +73,7 @@ def convert(
     decomposition = decompose(mesh, options.decompose)
     lap("decompose")
     descriptor = describe(mesh, decomposition, options.describe)
+    descriptor = _with_colors(descriptor, part_colors(mesh, decomposition), options)
     # Approximate from the descriptor as the glb stores it (quantized), so that
     # `regenerate` from the file alone reproduces these LODs exactly.
     descriptor = codec.roundtrip(descriptor)
@@ -81,7 +84,7 @@ def convert(
     lap("geometry")
     source = source_info(path, mesh)
     data = glb_bytes(descriptor, geometry, source, quantize=options.geometry.quantize,
-                     settings=settings_of(options))  # fmt: skip
+                     settings=settings_of(options), colors=descriptor.colors)  # fmt: skip
     split = _write_outputs(out, data, geometry, source, options, descriptor)
     lap("write")
     timings["total"] = sum(timings.values())
@@ -123,8 +126,9 @@ def regenerate(
         options = overrides(options)
     thumbnails = [approximate(descriptor, b, options.approximate) for b in budgets]
     geometry = build_geometry(descriptor, thumbnails, options.geometry)
+    descriptor = _with_colors(descriptor, descriptor.colors, options)
     data = glb_bytes(descriptor, geometry, contents.source, quantize=options.geometry.quantize,
-                     settings=settings_of(options))  # fmt: skip
+                     settings=settings_of(options), colors=descriptor.colors)  # fmt: skip
     split = _write_outputs(out, data, geometry, contents.source, options, descriptor)
     mesh = Mesh(descriptor.bounds, _empty_faces(), str(path))
     return Result(
@@ -159,6 +163,14 @@ def source_info(path: str | os.PathLike, mesh: Mesh) -> dict:
     return info
 
 
+def _with_colors(descriptor: PartsDescriptor, colors, options: Options) -> PartsDescriptor:
+    """The descriptor with the part colours the outputs show: the source's
+    (``--colors source``, where it has any), or none (the palette)."""
+    if options.write.colors not in ("source", "parts"):
+        raise InputError("--colors", f"is {options.write.colors!r}; choose source or parts")
+    return replace(descriptor, colors=colors if options.write.colors == "source" else None)
+
+
 def _write_outputs(out, data, geometry, source, options: Options, descriptor) -> dict[int, str]:
     if out is None:
         return {}
@@ -168,7 +180,8 @@ def _write_outputs(out, data, geometry, source, options: Options, descriptor) ->
     if split:
         for t in geometry.thumbnails:
             files[split_path(out, t.budget)] = glb_bytes(
-                None, geometry, source, [t.budget], quantize=options.geometry.quantize
+                None, geometry, source, [t.budget], quantize=options.geometry.quantize,
+                colors=descriptor.colors,
             )
     if options.instanced.enabled:  # OUT.instanced.glb (and its --split files)
         files.update(instanced_files(out, descriptor, geometry.thumbnails, source, options,

@@ -21,12 +21,15 @@ class Mesh:
     source   : path the mesh was read from ("" when generated)
     notes    : what loading changed to make it usable (a flat model thickened,
                a huge one simplified), one sentence each, for ``inspect``
+    face_colors : (m, 3) float32 linear RGB per face from the source's
+               materials, textures or vertex colours; None: it has none
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     source: str = ""
     notes: tuple[str, ...] = ()
+    face_colors: np.ndarray | None = None
 
     @property
     def bounds(self) -> np.ndarray:
@@ -110,12 +113,15 @@ class PartsDescriptor:
     samples : per part (s, 3) float64 surface samples in the source frame;
               kept in memory for measurement, not written to the glb
     seed    : seed of the surface sampling
+    colors  : (n_parts, 3) float32 linear RGB, each part's source colour
+              averaged by area (stages/colors.py); None: the source has none
     """
 
     parts: tuple[Part, ...]
     bounds: np.ndarray
     seed: int
     samples: tuple[np.ndarray, ...] = ()
+    colors: np.ndarray | None = None
 
     @property
     def diagonal(self) -> float:

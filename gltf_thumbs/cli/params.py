@@ -126,6 +126,7 @@ class LodFlags(NamedTuple):
     quantize: Optional[bool]
     instanced: Optional[bool]
     strict_budget: Optional[bool]
+    colors: Optional[str] = None
 
 
 def with_lod_flags(stored: bool = False):
@@ -134,7 +135,8 @@ def with_lod_flags(stored: bool = False):
     back as one ``LodFlags``."""
     declared = {"split": split(), "nseg": nseg(stored), "weights": weights(stored),
                 "preset": preset(stored), "quantize": quantize(stored),
-                "instanced": instanced(stored), "strict_budget": strict_budget(stored)}  # fmt: skip
+                "instanced": instanced(stored), "strict_budget": strict_budget(stored),
+                "colors": colors(stored)}  # fmt: skip
     kind, types = inspect.Parameter.KEYWORD_ONLY, get_type_hints(LodFlags)
     added = [inspect.Parameter(name, kind, default=declared[name], annotation=types[name])
              for name in LodFlags._fields]  # fmt: skip
@@ -158,6 +160,16 @@ def with_lod_flags(stored: bool = False):
         return run
 
     return wrap
+
+
+def colors(stored: bool = False):
+    return typer.Option(
+        None if stored else WriteOptions.colors,
+        "--colors",
+        help="source: each part in the source's colour (materials, textures, vertex colours) "
+        "where it has any, else the palette; parts: the palette"
+        + (" (default: source)." if stored else "."),
+    )
 
 
 def workers():
@@ -241,8 +253,11 @@ def check_limits(timeout: float, workers: int) -> None:
 def override(
     options: Options, split: bool, nseg: int | None, weights: str | None, preset: str | None,
     quantize: bool | None, instanced: bool | None = None, strict_budget: bool | None = None,
+    colors: str | None = None,
 ) -> Options:  # fmt: skip
     """``options`` with the flags that were given (None: keep)."""
+    if colors is not None and colors not in ("source", "parts"):
+        raise InputError("--colors", f"must be source or parts, got {colors!r}")
     if nseg is not None and not NSEG_RANGE[0] <= nseg <= NSEG_RANGE[1]:
         raise InputError(
             "--nseg", f"segments around must be {NSEG_RANGE[0]}..{NSEG_RANGE[1]}, got {nseg}"
@@ -263,15 +278,15 @@ def override(
         options = dataclasses.replace(
             options, instanced=dataclasses.replace(options.instanced, enabled=instanced)
         )
-    return dataclasses.replace(
-        options, approximate=approx, geometry=geom, write=WriteOptions(split=split)
-    )
+    write = dataclasses.replace(options.write, split=split, colors=colors or options.write.colors)
+    return dataclasses.replace(options, approximate=approx, geometry=geom, write=write)
 
 
 def build_options(lods: str, split: bool, nseg: int | None, weights: str | None,
                   preset: str | None = None, quantize: bool | None = None,
-                  instanced: bool | None = None, strict_budget: bool | None = None) -> Options:  # fmt: skip
+                  instanced: bool | None = None, strict_budget: bool | None = None,
+                  colors: str | None = None) -> Options:  # fmt: skip
     """``Options`` of ``convert``'s (and ``batch``'s) flags."""
     options = Options(lods=parse_budgets(lods))
     return override(options, split, nseg, weights, preset or Options.preset, quantize, instanced,
-                    strict_budget)  # fmt: skip
+                    strict_budget, colors)  # fmt: skip

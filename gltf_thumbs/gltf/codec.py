@@ -90,6 +90,7 @@ def encode_parts(
         "seed": int(descriptor.seed),
         "count": len(descriptor.parts),
         "tables": {"bufferView": view, "encoding": "deflate", "slices": int(counts[:, 0].sum())},
+        **_colors_json(descriptor.colors),
     }
 
 
@@ -121,6 +122,13 @@ def _exponents_of(obj: dict, view_bytes, rows: int) -> np.ndarray | None:
 def _part_exponents(rows: np.ndarray | None, first: int, n: int) -> np.ndarray | None:
     e = None if rows is None else rows[first : first + n].copy()
     return None if e is None or (e == 2.0).all() else e
+
+
+def _colors_json(colors) -> dict:
+    """``{"colors": [[r, g, b], ...]}``: linear RGB per part, from the source; {} when none."""
+    if colors is None:
+        return {}
+    return {"colors": _short(np.round(np.asarray(colors, np.float64), 4)).tolist()}
 
 
 def decode_parts(obj: dict, view_bytes) -> PartsDescriptor:
@@ -163,10 +171,16 @@ def decode_parts(obj: dict, view_bytes) -> PartsDescriptor:
             )
         )
         first += int(k)
+    colors = None
+    if "colors" in obj:
+        colors = np.asarray(obj["colors"], dtype=np.float32)
+        if colors.shape != (n, 3) or not np.isfinite(colors).all():
+            raise ValueError(f"colors is not {n} RGB triples")
     return PartsDescriptor(
         parts=tuple(parts),
         bounds=np.asarray(obj["bounds"], dtype=np.float64),
         seed=int(obj["seed"]),
+        colors=colors,
     )
 
 
@@ -221,7 +235,8 @@ def roundtrip(descriptor: PartsDescriptor) -> PartsDescriptor:
 
     decoded = decode_parts(obj, view_bytes)
     return PartsDescriptor(
-        parts=decoded.parts, bounds=decoded.bounds, seed=decoded.seed, samples=descriptor.samples
+        parts=decoded.parts, bounds=decoded.bounds, seed=decoded.seed, samples=descriptor.samples,
+        colors=decoded.colors,
     )
 
 

@@ -63,8 +63,11 @@ PALETTE = [
 ]
 
 
-def part_colour(part: int) -> tuple[float, float, float]:
-    """Colour of part ``part``: the body is grey, the others cycle the palette."""
+def part_colour(part: int, colors=None) -> tuple[float, float, float]:
+    """Colour of part ``part``: ``colors[part]`` (linear RGB from the source) when
+    given, else the palette: the body is grey, the others cycle it."""
+    if colors is not None:
+        return tuple(round(float(c), 4) for c in colors[part])
     return PALETTE[0] if part == 0 else PALETTE[1 + (part - 1) % (len(PALETTE) - 1)]
 
 
@@ -75,8 +78,11 @@ def glb_bytes(
     budgets: list[int] | None = None,
     quantize: bool = False,
     settings: dict | None = None,
+    colors=None,
 ) -> bytes:
     """The glb of ``geometry``'s LODs (all, or ``budgets``) and descriptors.
+
+    ``colors``: (n_parts, 3) linear RGB per part (the source's); None: the palette.
 
     ``quantize``: KHR_mesh_quantization, int8 positions (each part's box in
     254 steps, dequantized by the translation and uniform scale of the part's
@@ -102,7 +108,7 @@ def glb_bytes(
 
     shown = sorted({p for t in thumbs for p in t.parts_kept})
     # one material per colour: parts past the palette's length share them
-    colours = list(dict.fromkeys(part_colour(p) for p in shown))
+    colours = list(dict.fromkeys(part_colour(p, colors) for p in shown))
     gltf["materials"] = [_material(c) for c in colours]
     # a file of some LODs only (--split) keeps only the vertices they use
     by_part = {g.part: g for g in geometry.parts}
@@ -110,7 +116,7 @@ def glb_bytes(
     budget_list = [t.budget for t in thumbs]
     groups = _vertex_groups([by_part[p] for p in shown], budget_list)
     vertices = _vertex_accessors(gltf, blob, groups, quantize)
-    _lod_scenes(gltf, blob, thumbs, by_part, vertices)
+    _lod_scenes(gltf, blob, thumbs, by_part, vertices, colors)
     gltf["scene"] = len(gltf["scenes"]) - 1  # the finest LOD
     data = blob.padded()
     gltf["buffers"].append({"byteLength": len(data)})
@@ -200,14 +206,14 @@ def _vertex_accessors(gltf: dict, blob: Blob, groups: list[list[PartGeometry]], 
     return out
 
 
-def _lod_scenes(gltf, blob: Blob, thumbs, by_part, vertices: dict) -> None:
+def _lod_scenes(gltf, blob: Blob, thumbs, by_part, vertices: dict, colors=None) -> None:
     """Append one scene per LOD: root node, one node per part, its strip mesh.
 
     All index data goes in one bufferView; identical LOD meshes are shared.
     """
     accessors = gltf["accessors"]
-    colours = list(dict.fromkeys(part_colour(p) for p in sorted(by_part)))
-    material_of = {p: colours.index(part_colour(p)) for p in by_part}
+    colours = list(dict.fromkeys(part_colour(p, colors) for p in sorted(by_part)))
+    material_of = {p: colours.index(part_colour(p, colors)) for p in by_part}
     index_chunks: list[bytes] = []
     index_size = 0
     pending: list[dict] = []

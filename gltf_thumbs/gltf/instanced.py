@@ -237,14 +237,16 @@ def instanced_glb_bytes(
     }
     if store_descriptor:
         gltf["extras"] = {EXTRAS_KEY: encode_parts(descriptor, blob, source, settings)}
-    _scenes(gltf, blob, thumbs, lods, options, store_descriptor)
+    # part colours: the source's (descriptor.colors), None: the palette
+    _scenes(gltf, blob, thumbs, lods, options, store_descriptor, descriptor.colors)
     gltf["scene"] = len(gltf["scenes"]) - 1  # the finest LOD
     data = blob.padded()
     gltf["buffers"].append({"byteLength": len(data)})
     return pack_glb(gltf, data)
 
 
-def _scenes(gltf: dict, blob: Blob, thumbs, lods: list[Instances], options, store_descriptor):
+def _scenes(gltf: dict, blob: Blob, thumbs, lods: list[Instances], options, store_descriptor,
+            colors=None):  # fmt: skip
     """The unit frustums, one scene per LOD with a node per taper class, the instance data."""
     used = sorted({int(k) for lod in lods for k in lod.taper_class})
     n_tapers = len(options.tapers)
@@ -260,7 +262,7 @@ def _scenes(gltf: dict, blob: Blob, thumbs, lods: list[Instances], options, stor
             sel = lod.taper_class == k
             if not sel.any():
                 continue
-            attributes = _instance_accessors(gltf, chunks, view, lod, sel, options)
+            attributes = _instance_accessors(gltf, chunks, view, lod, sel, options, colors)
             roots.append(len(gltf["nodes"]))
             gltf["nodes"].append(
                 {"mesh": mesh_of[k], "extensions": {EXTENSION: {"attributes": attributes}}}
@@ -309,11 +311,11 @@ def _unit_meshes(gltf: dict, blob: Blob, classes: list[tuple[float, bool]], nseg
     return meshes
 
 
-def _instance_accessors(gltf, chunks, view, lod: Instances, sel, options) -> dict:
+def _instance_accessors(gltf, chunks, view, lod: Instances, sel, options, colors=None) -> dict:
     """Accessors of the instances ``sel`` of ``lod``, their bytes appended to ``chunks``."""
     bits = options.rotation_bits
     rot_type, rot_dtype, rot_max = (SHORT, "<i2", 32767) if bits == 16 else (BYTE, "i1", 127)
-    colours = np.array([part_colour(int(p)) for p in lod.part[sel]])
+    colours = np.array([part_colour(int(p), colors) for p in lod.part[sel]])
     columns = {
         "TRANSLATION": (lod.translation[sel].astype("<f4"), FLOAT, "VEC3", {}),
         "ROTATION": (np.round(lod.rotation[sel] * rot_max).astype(rot_dtype), rot_type, "VEC4",

@@ -38,9 +38,10 @@ from ..errors import InputError
 from ..gltf.container import read_gltf, unpack_glb
 from ..options import LoadOptions
 from ..types import Mesh
+from .colors import face_colors
 from .gltf_check import check_gltf_structure
 from .readers import read_fast
-from .solid import simplify, thicken_flat
+from .solid import simplify, thicken_flat, transfer_colors
 
 # extension -> trimesh file_type; the formats this tool accepts
 FORMATS = {
@@ -67,8 +68,8 @@ def load_mesh(path: str | os.PathLike, options: LoadOptions = LoadOptions()) -> 
         check_gltf_resources(path)
         doc, blob = read_gltf(path)
         check_gltf_structure(path, doc, None if blob is None else len(blob))
-    vertices, faces = _read(path, ext)
-    return validate_mesh(Mesh(vertices, faces, str(path)), options)
+    vertices, faces, colors = _read(path, ext)
+    return validate_mesh(Mesh(vertices, faces, str(path), face_colors=colors), options)
 
 
 def validate_mesh(mesh: Mesh, options: LoadOptions = LoadOptions()) -> Mesh:
@@ -96,16 +97,21 @@ def validate_mesh(mesh: Mesh, options: LoadOptions = LoadOptions()) -> Mesh:
         raise InputError(src, "is degenerate: all vertices are in one point")
     if sv[1] <= 1e-9 * sv[0]:
         raise InputError(src, "has no surface: all its points lie on one line")
-    notes = list(mesh.notes)
+    notes, colors = list(mesh.notes), mesh.face_colors
     if options.simplify_above and len(f) > options.simplify_above:
-        v, f, note = simplify(v, f, options.simplify_to)
-        v, f = _merge_vertices(v, f)
+        v2, f2, note = simplify(v, f, options.simplify_to)
+        v2, f2 = _merge_vertices(v2, f2)
+        if colors is not None:
+            colors = transfer_colors(v, f, colors, v2, f2)
+        v, f = v2, f2
         notes.append(note)
     tri = v[f]
     if not np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]).any():
         raise InputError(src, "has no surface: every face has zero area")
-    v, f, note = thicken_flat(v, f, options.flat_thickness)
+    v, f, note, origin = thicken_flat(v, f, options.flat_thickness)
     notes += [note] if note else []
+    if colors is not None and origin is not None:
+        colors = colors[origin]
     n_pieces, sizes = _pieces(f, len(v))
     if n_pieces > options.max_pieces and sizes.max() < 0.5 * len(f):
         raise InputError(
@@ -113,7 +119,7 @@ def validate_mesh(mesh: Mesh, options: LoadOptions = LoadOptions()) -> Mesh:
             f"is {n_pieces} disconnected pieces with none dominant (limit {options.max_pieces}); "
             "not a model that parts can describe",
         )
-    return Mesh(v, f, mesh.source, tuple(notes))
+    return Mesh(v, f, mesh.source, tuple(notes), colors)
 
 
 def _check_file(path: Path, options: LoadOptions) -> str:
@@ -197,17 +203,20 @@ def _gltf_json(path: Path) -> dict:
         raise InputError(path, f"is not valid glTF: {exc}") from None
 
 
-def _read(path: Path, ext: str) -> tuple[np.ndarray, np.ndarray]:
+def _read(path: Path, ext: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(vertices, faces, per-face linear colours or None) of the file."""
     fast = read_fast(path, ext)
     if fast is not None:
-        return fast
+        return (*fast, None)
     import trimesh
 
     try:
         loaded = trimesh.load(str(path), file_type=FORMATS[ext], process=False, force=None)
     except Exception as exc:  # trimesh raises many types for malformed files
         raise InputError(path, f"could not be read as {ext[1:].upper()}: {_reason(exc)}") from None
-    if isinstance(loaded, trimesh.Scene):
+    if isinstance(loaded, trimesh.Trimesh):
+        meshes = [loaded]
+    elif isinstance(loaded, trimesh.Scene):
         meshes = []
         for name in loaded.graph.nodes_geometry:
             transform, geom_name = loaded.graph[name]
@@ -218,15 +227,29 @@ def _read(path: Path, ext: str) -> tuple[np.ndarray, np.ndarray]:
                 meshes.append(m)
         if not meshes:
             raise InputError(path, "has no faces (a point cloud, lines or an empty scene)")
-        v_list, f_list, offset = [], [], 0
-        for m in meshes:
-            v_list.append(np.asarray(m.vertices))
-            f_list.append(np.asarray(m.faces) + offset)
-            offset += len(m.vertices)
-        return np.concatenate(v_list), np.concatenate(f_list)
-    if isinstance(loaded, trimesh.Trimesh):
-        return np.asarray(loaded.vertices), np.asarray(loaded.faces)
-    raise InputError(path, f"has no faces (trimesh read it as {type(loaded).__name__})")
+    else:
+        raise InputError(path, f"has no faces (trimesh read it as {type(loaded).__name__})")
+    v_list, f_list, offset = [], [], 0
+    for m in meshes:
+        v_list.append(np.asarray(m.vertices))
+        f_list.append(np.asarray(m.faces) + offset)
+        offset += len(m.vertices)
+    return np.concatenate(v_list), np.concatenate(f_list), _colors(meshes, ext)
+
+
+def _colors(meshes: list, ext: str) -> np.ndarray | None:
+    """Per-face linear colours of the meshes in order; a mesh without its own
+    is white (a viewer's default material); None when none has any."""
+    per_mesh = []
+    for m in meshes:
+        try:
+            per_mesh.append(face_colors(m, gltf=ext in (".gltf", ".glb")))
+        except Exception:  # a broken material or image costs its colour, not the model
+            per_mesh.append(None)
+    if all(c is None for c in per_mesh):
+        return None
+    white = [np.ones((len(m.faces), 3), np.float32) for m in meshes]
+    return np.concatenate([c if c is not None else w for c, w in zip(per_mesh, white)])
 
 
 def _reason(exc: Exception) -> str:

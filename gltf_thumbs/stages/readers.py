@@ -90,8 +90,8 @@ def _read_binary_ply(data: bytes) -> tuple[np.ndarray, np.ndarray] | None:
     if any(p[0] == "list" for p in vprops) or len(fprops) != 1 or fprops[0][0] != "list":
         return None
     vdtype = np.dtype([(name, endian + t) for _, name, t in vprops])
-    if not {"x", "y", "z"} <= set(vdtype.names):
-        return None
+    if not {"x", "y", "z"} <= set(vdtype.names) or {"red", "green", "blue"} & set(vdtype.names):
+        return None  # no position, or vertex colours: trimesh reads those
     _, count_t, index_t = fprops[0][1:]
     fdtype = np.dtype([("n", endian + count_t), ("i", endian + index_t, (3,))])
     need = start + nv * vdtype.itemsize + nf * fdtype.itemsize

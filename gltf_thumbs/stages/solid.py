@@ -25,12 +25,13 @@ import numpy as np
 
 def thicken_flat(
     v: np.ndarray, f: np.ndarray, thickness: float
-) -> tuple[np.ndarray, np.ndarray, str | None]:
+) -> tuple[np.ndarray, np.ndarray, str | None, np.ndarray | None]:
     """A slab ``thickness`` x diagonal thick where the model is thinner.
 
     v : (n, 3) float64, f : (m, 3) int64. Returns the new vertices and faces
-    (the first m faces are the source's, same order) and a note, or the
-    input and None when the model is thick enough.
+    (the first m faces are the source's, same order), a note, and for each
+    new face the source face it comes from (None: faces unchanged); or the
+    input, None and None when the model is thick enough.
     """
     centre = v.mean(axis=0)
     _, axes = np.linalg.eigh(np.cov((v - centre).T))
@@ -40,28 +41,33 @@ def thicken_flat(
     diagonal = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
     target = thickness * diagonal
     if extent >= target:
-        return v, f, None
-    boundary = _boundary_edges(f)
+        return v, f, None, None
+    boundary, owner = _boundary_edges(f)
+    origin = None
     if len(boundary) == 0 and extent > 1e-3 * target:
         middle = 0.5 * (depth.max() + depth.min())
         v = v + np.outer((depth - middle) * (target / extent - 1.0), normal)
         how = "stretched"
     else:
+        m = len(f)
         v, f = _slab(v, f, boundary, normal * (0.5 * target))
+        origin = np.concatenate([np.arange(m), np.arange(m), owner, owner])
         how = "offset to both sides"
     note = (
         f"flat ({100 * extent / diagonal:.2g}% of its size thick): shown as a slab "
         f"{100 * thickness:g}% thick ({how} along its thinnest axis)"
     )
-    return v, f, note
+    return v, f, note, origin
 
 
-def _boundary_edges(f: np.ndarray) -> np.ndarray:
-    """(b, 2) int64 directed edges (as their face has them) used by one face."""
+def _boundary_edges(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(b, 2) int64 directed edges (as their face has them) used by one face,
+    and (b,) the face each belongs to."""
     directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     key = np.sort(directed, axis=1)
     _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    return directed[counts[inverse.ravel()] == 1]
+    alone = counts[inverse.ravel()] == 1
+    return directed[alone], np.tile(np.arange(len(f)), 3)[alone]
 
 
 def _slab(v, f, boundary, offset) -> tuple[np.ndarray, np.ndarray]:
@@ -80,7 +86,9 @@ def _slab(v, f, boundary, offset) -> tuple[np.ndarray, np.ndarray]:
 
 
 def simplify(v: np.ndarray, f: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray, str]:
-    """Reduce (m, 3) faces to about ``target`` by QEM; returns v, f and a note."""
+    """Reduce (m, 3) faces to about ``target`` by QEM; returns v, f and a note.
+
+    ``transfer_colors`` carries per-face data over to the simplified faces."""
     import fast_simplification
 
     centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
@@ -89,3 +97,18 @@ def simplify(v: np.ndarray, f: np.ndarray, target: int) -> tuple[np.ndarray, np.
     )
     note = f"simplified from {len(f)} to {len(triangles)} faces (QEM) before decomposition"
     return np.asarray(points, np.float64) + centre, np.asarray(triangles, np.int64), note
+
+
+def transfer_colors(
+    v: np.ndarray, f: np.ndarray, colors: np.ndarray, new_v: np.ndarray, new_f: np.ndarray
+) -> np.ndarray:
+    """Each simplified face takes the colour of the nearest source face centroid
+    (of at most 2 M of them, drawn at random: a tree over 13 M costs seconds)."""
+    from scipy.spatial import cKDTree
+
+    pick = np.arange(len(f))
+    if len(f) > 2_000_000:
+        pick = np.sort(np.random.default_rng(0).choice(len(f), 2_000_000, replace=False))
+    centres = v[f[pick]].mean(axis=1)
+    _, nearest = cKDTree(centres).query(new_v[new_f].mean(axis=1))
+    return colors[pick[nearest]]
