@@ -82,7 +82,7 @@ def validate_mesh(mesh: Mesh, options: LoadOptions = LoadOptions()) -> Mesh:
         raise InputError(src, "has no faces (a point cloud or an empty model)")
     if not np.issubdtype(f.dtype, np.integer):
         raise InputError(src, "has non-integer face indices")
-    f = f.astype(np.int64)
+    f = f.astype(np.int64, copy=False)
     if f.min() < 0 or f.max() >= len(v):
         raise InputError(
             src, f"has face indices out of range (0..{len(v) - 1}, found {f.min()}..{f.max()})"

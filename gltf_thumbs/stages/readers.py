@@ -37,31 +37,33 @@ def read_fast(path: Path, ext: str) -> tuple[np.ndarray, np.ndarray] | None:
 
 
 def _read_off(data: bytes) -> tuple[np.ndarray, np.ndarray] | None:
-    """The common OFF file: 'OFF', counts, a vertex a line, triangles a line."""
-    if b"#" in data[:4096] or not data.lstrip()[:3].upper() == b"OFF":
+    """The common OFF file: 'OFF', counts, a vertex a line, triangles a line.
+
+    Works on offsets into ``data`` (a 13 M-face file is 600 MB: no copy of
+    the whole, one of each section while it is parsed)."""
+    top_bytes = data[:4096]
+    k = len(top_bytes) - len(top_bytes.lstrip()) + 3  # just past "OFF"
+    if b"#" in top_bytes or top_bytes[k - 3 : k].upper() != b"OFF":
         return None
-    head = data.lstrip()[3:]
-    if head[:1] not in (b" ", b"\t", b"\r", b"\n"):
+    if top_bytes[k : k + 1] not in (b" ", b"\t", b"\r", b"\n"):
         return None  # COFF, NOFF, OFF with a digit glued on
-    lines = np.flatnonzero(np.frombuffer(head, np.uint8) == 10)
-    if len(lines) < 2:
-        return None
-    first = head[: lines[0]].split()
-    counts = head.split(None, 3)[:3]
-    if len(counts) < 3 or not all(c.isdigit() for c in counts):
+    counts = top_bytes[k:].split(None, 3)[:3]
+    if len(counts) < 3 or not all(c.isdigit() for c in counts) or b"#" in data:
         return None
     nv, nf = int(counts[0]), int(counts[1])
-    if nv <= 0 or nf <= 0 or b"#" in data:
+    lines = np.flatnonzero(np.frombuffer(data, np.uint8, offset=k) == 10) + k
+    if nv <= 0 or nf <= 0 or len(lines) < 2:
         return None
     # counts on the first line (after OFF) or the second: vertices start after them
-    top = 0 if len(first) >= 3 else 1
+    top = 0 if len(data[k : lines[0]].split()) >= 3 else 1
     if len(lines) < top + nv + nf or len(lines) > top + nv + nf + 3:
         return None  # not one vertex and one face a line: trimesh reads it
     v_start, v_end = lines[top] + 1, lines[top + nv] + 1
+    del lines
     with warnings.catch_warnings():  # a bad token ends the parse early: counts then differ
         warnings.simplefilter("ignore")
-        vertices = np.fromstring(head[v_start:v_end], dtype=np.float64, sep=" ")
-        faces = np.fromstring(head[v_end:], dtype=np.int64, sep=" ")
+        vertices = np.fromstring(data[v_start:v_end], dtype=np.float64, sep=" ")
+        faces = np.fromstring(data[v_end:], dtype=np.int64, sep=" ")
     if vertices.size != 3 * nv or faces.size != 4 * nf:
         return None
     faces = faces.reshape(nf, 4)
