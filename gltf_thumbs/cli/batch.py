@@ -24,10 +24,11 @@ from . import params
 
 def build_options(lods: str, split: bool, nseg: int | None, weights: str | None,
                   preset: str | None = None, quantize: bool | None = None,
-                  instanced: bool | None = None, strict_budget: bool | None = None):  # fmt: skip
+                  instanced: bool | None = None, strict_budget: bool | None = None,
+                  colors: str | None = None):  # fmt: skip
     """The same options as ``convert``'s flags (``params.build_options``)."""
     return params.build_options(lods, split, nseg, weights, preset, quantize, instanced,
-                                strict_budget)  # fmt: skip
+                                strict_budget, colors)  # fmt: skip
 
 
 def _mb(n: int) -> str:
