@@ -180,7 +180,11 @@ def _write_outputs(out, data, geometry, source, options: Options, descriptor) ->
     if split:
         for t in geometry.thumbnails:
             files[split_path(out, t.budget)] = glb_bytes(
-                None, geometry, source, [t.budget], quantize=options.geometry.quantize,
+                None,
+                geometry,
+                source,
+                [t.budget],
+                quantize=options.geometry.quantize,
                 colors=descriptor.colors,
             )
     if options.instanced.enabled:  # OUT.instanced.glb (and its --split files)

@@ -235,7 +235,10 @@ def roundtrip(descriptor: PartsDescriptor) -> PartsDescriptor:
 
     decoded = decode_parts(obj, view_bytes)
     return PartsDescriptor(
-        parts=decoded.parts, bounds=decoded.bounds, seed=decoded.seed, samples=descriptor.samples,
+        parts=decoded.parts,
+        bounds=decoded.bounds,
+        seed=decoded.seed,
+        samples=descriptor.samples,
         colors=decoded.colors,
     )
 
