@@ -101,6 +101,17 @@ def test_flat_sheet_becomes_a_slab_with_a_note(tmp_path):
     assert info["source"]["notes"][0].startswith("flat")
 
 
+def test_decompose_labels_line_up_with_a_flat_source(tmp_path):
+    """`decompose` writes one label per source face: no slab faces added."""
+    v, f = _sheet()
+    src = tmp_path / "sign.obj"
+    trimesh.Trimesh(v, f, process=False).export(src)
+    labels = tmp_path / "sign.seg"
+    result = runner.invoke(app, ["decompose", str(src), "-o", str(labels)])
+    assert result.exit_code == 0, result.output
+    assert len(labels.read_text().split()) == len(f)
+
+
 def test_thin_closed_card_is_stretched_not_doubled(tmp_path):
     src = tmp_path / "card.stl"
     trimesh.creation.box([85.6, 54.0, 0.01]).export(src)

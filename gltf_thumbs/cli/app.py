@@ -106,11 +106,12 @@ def decompose(
 ) -> None:
     """Write the decomposition: one part number per input face (the PSB .seg format)."""
     from ..gltf.glb import write_atomic
+    from ..options import LoadOptions
     from ..stages.decompose.core import decompose as run
     from ..stages.load import load_mesh
 
-    try:
-        mesh = load_mesh(input)
+    try:  # neither simplified nor thickened: one label per face of the source, in order
+        mesh = load_mesh(input, LoadOptions(simplify_above=0, flat_thickness=0.0))
         labels = run(mesh).face_labels
     except InputError as exc:
         fail(exc)
