@@ -187,6 +187,7 @@ def _child_main(memory_limit: int) -> None:
     os.dup2(2, 1)
     inp = os.fdopen(os.dup(0), "rb")
     from .. import pipeline  # imported once per child, before the first model
+    from . import settings  # noqa: F401 (the jobs' options_from_dict)
 
     try:  # stages/load.py imports trimesh on first use: not on the first model's clock
         import trimesh  # noqa: F401
@@ -211,6 +212,7 @@ def _child_main(memory_limit: int) -> None:
         if msg is None:
             return
         spec, payload = msg
+        _send(out, ("started", os.getpid()))  # the parent's time limit starts here
         fatal = False
         try:
             record = resolve(spec)(payload)
@@ -300,8 +302,10 @@ class Child:
         except BrokenPipeError:
             self.close()
             return failure("crash", "worker process died before the model was sent")
+        # the limit runs from the child's "started" (not from the send: a busy
+        # machine may take a while to wake the child); until then, as for "ready"
         started = time.monotonic()
-        deadline = started + time_limit
+        deadline = started + max(time_limit, 120)
         stage = "start"
         while True:
             msg = self._read(deadline)
@@ -317,7 +321,10 @@ class Child:
                 return failure("crash", f"worker process died ({why}) in stage {stage}"
                                + (f"; last message: {last}" if last else ""),
                                seconds=time.monotonic() - started)  # fmt: skip
-            if msg[0] == "stage":
+            if msg[0] == "started":
+                started = time.monotonic()
+                deadline = started + time_limit
+            elif msg[0] == "stage":
                 stage = msg[1]
             elif msg[0] == "result":
                 record = msg[1]
