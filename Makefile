@@ -54,7 +54,7 @@ bench-batch: setup ## models/s of `batch` with 1, 2, N local workers and a loopb
 	$(PY) bench/bench_batch.py --corpus $(CORPUS)
 
 .PHONY: bench-quality
-bench-quality: setup ## thumbnail fidelity vs QEM, gltfpack, CoACD, boxes, cylinders (tables + plots in bench/_out/quality)
+bench-quality: setup ## thumbnail fidelity vs QEM, gltfpack, CoACD, boxes, cylinders, and a real/ section with issue 13's targets (tables + plots + pictures in bench/_out/quality)
 	VENV=$(VENV) EXTRAS=test,bench bash scripts/setup.sh  # the bench extras, PyOpenGL 3.1.10 again after them
 	$(PY) bench/bench_quality.py --corpus $(CORPUS)
 

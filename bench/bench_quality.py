@@ -1,6 +1,7 @@
 """Thumbnail fidelity against the alternatives (issue 6): tables and plots.
 
     python bench/bench_quality.py --corpus ../shared/corpus [--models 1,81] [--coacd 1,81,121]
+                                  [--no-real | --only-real]
 
 For every Princeton model of the corpus (it has human segmentations) and each
 LOD budget, in the source frame, distances over the source's diagonal (the
@@ -14,7 +15,9 @@ the instanced --split file, ``ours-instanced``), CoACD (a subset: about
 under bench/_out/quality/cache (gltfpack, CoACD); delete it to rerun them.
 
 Writes bench/_out/quality/{table.md, results.json, fidelity_vs_bytes.png,
-worst.png} and prints the table.
+worst.png} and prints the table. First, when corpus/real exists, the real/
+section (bench/_quality_real.py: IoU against QEM and gltfpack at equal bytes,
+colour dE, issue 13's targets, pictures in bench/_out/quality/real/).
 """
 
 from __future__ import annotations
@@ -328,8 +331,17 @@ def main() -> None:
     ap.add_argument("--corpus", default="../shared/corpus")
     ap.add_argument("--models", default="", help="comma-separated Princeton ids (default: all)")
     ap.add_argument("--coacd", default="1,81,121", help="models to run CoACD on ('' for none)")
+    ap.add_argument("--real", action=argparse.BooleanOptionalAction, default=True,
+                    help="the real/ section (bench/_quality_real.py), when corpus/real exists")  # fmt: skip
+    ap.add_argument("--only-real", action="store_true", help="the real/ section alone")
     args = ap.parse_args()
     corpus = Path(args.corpus)
+    if args.real or args.only_real:
+        import _quality_real
+
+        _quality_real.run(corpus, OUT)
+    if args.only_real:
+        return
     index = json.loads((corpus / "index.json").read_text())
     entries = [e for e in index if e["path"].startswith("psb/") and e.get("human_segmentations")]
     if args.models:
