@@ -54,12 +54,11 @@ def surface_nets(sdf_list, lo, hi, step):
              if sum(x != y for x, y in zip(corners[a], corners[b])) == 1]  # fmt: skip
     sl = lambda c: (slice(c[0], c[0] + n[0] - 1), slice(c[1], c[1] + n[1] - 1),  # noqa: E731
                     slice(c[2], c[2] + n[2] - 1))  # fmt: skip
-    for a, b in edges:
-        fa, fb = F[sl(corners[a])], F[sl(corners[b])]
-        pa, pb = P[sl(corners[a])], P[sl(corners[b])]
-        x = (fa < 0) != (fb < 0)
-        t = np.where(x, fa / np.where(x, fa - fb, 1), 0)[..., None]
-        acc += np.where(x[..., None], pa + t * (pb - pa), 0)
+    for a, b in edges:  # only where the edge crosses (the same sums, in the same order)
+        x = inside[sl(corners[a])] != inside[sl(corners[b])]
+        fa, fb = F[sl(corners[a])][x], F[sl(corners[b])][x]
+        pa, pb = P[sl(corners[a])][x], P[sl(corners[b])][x]
+        acc[x] += pa + (fa / (fa - fb))[:, None] * (pb - pa)
         cnt += x
     has = cnt > 0
     vid = -np.ones(cshape, int)
