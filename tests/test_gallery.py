@@ -352,6 +352,7 @@ def test_compact_page_shows_details_on_hover(library, browser):
     page.close()
 
 
+@pytest.mark.slow  # three CLI processes (about 0.6 s of imports each)
 def test_gallery_cli_bad_input(tmp_path):
     def run(*args):
         return subprocess.run([*CLI, "gallery", *map(str, args)], capture_output=True, text=True,

@@ -203,6 +203,7 @@ def test_face_order_kept_and_soup_merged(tmp_path):
     np.testing.assert_allclose(mesh.vertices[mesh.faces], box.triangles, atol=1e-6)
 
 
+@pytest.mark.slow  # a CLI process that imports the whole pipeline (about 1 s)
 def test_real_binary_one_line_no_traceback(tmp_path):
     out = tmp_path / "x.glb"
     proc = subprocess.run(
