@@ -42,8 +42,12 @@ bench: setup ## time each stage and size each glb over the corpus
 	$(PY) bench/bench_pipeline.py --corpus $(CORPUS)
 
 .PHONY: bench-decompose
-bench-decompose: setup ## decomposition vs the PSB human segmentations: Rand Index error per model/category, s/model
+bench-decompose: setup ## decomposition vs the PSB human segmentations on the held-out psb/ models: RI error per model/category, leave-one-category-out, shuffle RI, s/model
 	$(PY) bench/bench_decompose.py --corpus $(CORPUS)
+
+.PHONY: fit-decompose
+fit-decompose: setup ## re-derive the decomposition's fitted defaults on psb-train/ (bench/fit_decompose.json; ~30 min)
+	$(PY) bench/fit_decompose.py --corpus $(CORPUS)
 
 .PHONY: bench-decompose-joint
 bench-decompose-joint: setup ## decomposition, joint objective: RI error and thumbnail silhouette IoU at LODs 7/20/50 per PSB model (~2 min)

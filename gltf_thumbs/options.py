@@ -38,22 +38,20 @@ class DecomposeOptions:
 
     method: str = "concave-merge"  # the only method ("auto" means it too)
     # parts smaller than this share of the total area are merged into a neighbour
-    # (0.0075: table legs of 0.7-0.9% were merged into the top at 0.01)
-    min_part_area: float = 0.0075
+    # (the fitted values below: bench/fit_decompose.py on psb-train, never on psb)
+    min_part_area: float = 0.005
     max_parts: int = 48
     seed: int = 0  # unused: the method is deterministic; kept for the interface
-    # faces are grouped into about this many geodesic patches first (700: see
-    # docs/decisions/decompose.md, 600-1500 measured)
-    n_patches: int = 700
+    # faces are grouped into about this many geodesic patches first (fitted)
+    n_patches: int = 1000
     # patches straddling a concave crease (a table leg under its top) are
     # split along it: the pieces left when the patch's dual edges bending
     # more than split_tau (1 - cos, concave) are cut, each of at least
     # split_frac x the mean patch area and facing more than split_bend
     # (1 - cos of the mean normals) away from the patch's largest piece,
-    # become patches (docs/decisions/decompose.md step 3; split_tau 0 = off:
-    # 0.08 is measured better on RI and IoU but worse on the fourleg mean
-    # over patch layouts and on the bundled figure, see there)
-    split_tau: float = 0.0
+    # become patches (docs/decisions/decompose.md step 3; split_tau 0 = off;
+    # fitted)
+    split_tau: float = 0.08
     split_frac: float = 0.2
     split_bend: float = 0.4
     # low-poly models (faces with an edge longer than refine_edge x the patch
@@ -76,8 +74,8 @@ class DecomposeOptions:
     merge_cost: float = 0.3  # never merge across a boundary dearer than this
     adaptive: float = 0.0007  # FH-style test, tolerance adaptive / area share
     # second pass over whole regions: merge while
-    # b0 + b1 log(neck) + b2 concavity + b3 share > 0 (() turns it off)
-    part_logit: tuple = (0.016, 1.726, -8.976, -2.561)
+    # b0 + b1 log(neck) + b2 concavity + b3 share > 0 (() turns it off; fitted)
+    part_logit: tuple = (-0.329, 0.424, -3.143, -0.143)
     # third pass: two regions, neither the main body, whose boundary has no
     # concave crease (mean concavity < tube_conc) and where the thickness goes
     # on (ratio under tube_thick) are one limb cut across (0 turns it off)

@@ -38,7 +38,7 @@ def test_layout(converted):
         assert kids[0] == f"{scene['name']}/part00"
         assert all(k.startswith(scene["name"] + "/part") for k in kids)
     budgets = {t.budget: len(t.cylinders) for t in c.thumbnails}
-    assert budgets == {7: 8, 20: 20, 50: 50}  # lod7: one d-cylinder for each of 8 parts
+    assert budgets == {7: 7, 20: 20, 50: 50}  # lod7: one d-cylinder for each of 7 parts
     assert c.version == "2.0.0" and c.source["name"] == "figure.obj"
 
 
@@ -163,7 +163,7 @@ def test_inspect_json(converted):
 
     result = runner.invoke(app, ["inspect", str(converted), "--json"])
     info = json.loads(result.output)
-    assert [lod["cylinders"] for lod in info["lods"]] == [8, 20, 50]  # lod7: 8 parts
+    assert [lod["cylinders"] for lod in info["lods"]] == [7, 20, 50]  # lod7: 7 parts
     assert info["version"] == "2.0.0" and info["bytes"] == converted.stat().st_size
 
 

@@ -20,6 +20,7 @@ docs/decisions/decompose.md.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -38,6 +39,26 @@ from .thickness import dilate, medial_radius, smooth
 METHODS = ("concave-merge",)
 
 
+@dataclass(frozen=True)
+class Surface:
+    """The patch stage of one mesh: what the merge passes work on.
+
+    g0     : the cleaned input (its faces are the ones labelled)
+    g      : the faces the patches cover (``g0``, or its refinement)
+    parent : (r,) face of ``g0`` of each face of ``g``, or None (not refined)
+    patch  : (k,) patch of each face of ``g``
+    pg     : the patch graph
+    thick  : (p,) smoothed thickness of each patch
+    """
+
+    g0: Geo
+    g: Geo
+    parent: np.ndarray | None
+    patch: np.ndarray
+    pg: PatchGraph
+    thick: np.ndarray
+
+
 def decompose(mesh: Mesh, options: DecomposeOptions = DecomposeOptions()) -> Decomposition:
     """Split ``mesh`` into a main body (part 0) and protruding parts.
 
@@ -53,6 +74,25 @@ def decompose(mesh: Mesh, options: DecomposeOptions = DecomposeOptions()) -> Dec
     o = options
     if o.method not in METHODS and o.method != "auto":
         raise ValueError(f"unknown decompose method {o.method!r}; one of {METHODS}")
+    s = surface(mesh, o)
+    first = merge_patches(s.pg, s.thick, s.g.total_area, o)
+    reg, cuts = merge_regions(s, first, o)
+    info = dict(
+        method="concave-merge",
+        pieces=int(s.g.n_pieces),
+        patches=int(len(s.pg.area)),
+        first_pass_regions=int(len(np.unique(first))),
+        bend_cuts=int(cuts),
+        dropped_faces=int(len(mesh.faces) - len(s.g0.keep)),
+        refined_faces=int(len(s.g.faces) if s.parent is not None else 0),
+    )
+    dec = _finish(mesh, s, reg, info)
+    info["seconds"] = time.perf_counter() - t0
+    return dec
+
+
+def surface(mesh: Mesh, o: DecomposeOptions) -> Surface:
+    """Clean, refine (low-poly models), cut into patches, measure thickness."""
     g0 = g = prepare(mesh)
     parent = None
     h = o.refine_edge * np.sqrt(g.total_area / o.n_patches)
@@ -68,29 +108,27 @@ def decompose(mesh: Mesh, options: DecomposeOptions = DecomposeOptions()) -> Dec
     r = medial_radius(g, seeds, rmax=o.max_radius * g.diag, iters=o.ball_iters)
     r = dilate(pg, r, o.dilate_steps)
     r = np.exp(smooth(pg, np.log(np.maximum(r, 1e-12 * g.diag)), o.smooth_steps))
-    reg = merge_patches(pg, r, g.total_area, o)
-    n_first = len(np.unique(reg))
+    return Surface(g0=g0, g=g, parent=parent, patch=patch, pg=pg, thick=r)
+
+
+def merge_regions(s: Surface, reg: np.ndarray, o: DecomposeOptions) -> tuple[np.ndarray, int]:
+    """From the first pass's regions ``reg`` (p,) to the parts (p,): the
+    second and third passes, bent parts, clean-up. Returns (parts, cuts)."""
+    pg, r, total = s.pg, s.thick, s.g.total_area
     if o.part_logit:
         reg = merge_parts(pg, reg, o, r)
     if o.tube_conc > 0:
         reg = merge_tubes(pg, reg, r, o)
     cuts = 0
     if o.bend_tol > 0:
-        reg, cuts = split_bent(pg, reg, r, o, g.total_area)
+        reg, cuts = split_bent(pg, reg, r, o, total)
     reg = _components(pg, reg)
-    reg = _merge_small(pg, reg, o.min_part_area * g.total_area, o.max_parts)
-    info = dict(
-        method="concave-merge",
-        pieces=int(g.n_pieces),
-        patches=int(len(seeds)),
-        first_pass_regions=int(n_first),
-        bend_cuts=int(cuts),
-        dropped_faces=int(len(mesh.faces) - len(g0.keep)),
-        refined_faces=int(len(g.faces) if parent is not None else 0),
-    )
-    dec = _finish(mesh, g0, pg, patch, reg, r, info, parent, g)
-    info["seconds"] = time.perf_counter() - t0
-    return dec
+    return _merge_small(pg, reg, o.min_part_area * total, o.max_parts), cuts
+
+
+def face_labels(mesh: Mesh, s: Surface, reg: np.ndarray) -> np.ndarray:
+    """(m,) int32 part of each input face from the parts ``reg`` (p,)."""
+    return _finish(mesh, s, reg, {}).face_labels
 
 
 # ----------------------------------------------------------------------------
@@ -157,15 +195,13 @@ def _merge_small(pg: PatchGraph, reg: np.ndarray, min_area: float, max_parts: in
         reg = np.unique(reg, return_inverse=True)[1].ravel()
 
 
-def _finish(
-    mesh: Mesh, g: Geo, pg: PatchGraph, patch, reg, thick, info: dict, parent=None, sub=None
-) -> Decomposition:
+def _finish(mesh: Mesh, s: Surface, reg: np.ndarray, info: dict) -> Decomposition:
     """Order parts (body 0, then by decreasing area), map patches to the
     input faces, give degenerate faces the label of the nearest face.
 
-    ``patch`` is over the faces of the refined mesh ``sub`` when ``parent``
-    is given ((r,) index into ``g``'s valid faces of each refined face): a
-    face then gets the part that spans most of its length (``span_vote``)."""
+    On a refined mesh a face of ``s.g0`` gets the part that spans most of
+    its length (``span_vote``)."""
+    g, pg, thick, parent = s.g0, s.pg, s.thick, s.parent
     n = int(reg.max()) + 1
     area = np.bincount(reg, weights=pg.area, minlength=n)
     vol = np.bincount(reg, weights=pg.area * thick, minlength=n)
@@ -173,9 +209,9 @@ def _finish(
     rest = [int(i) for i in np.argsort(-area, kind="stable") if i != body]
     rank = np.empty(n, np.int64)
     rank[[body] + rest] = np.arange(n)
-    lab = rank[reg][patch]
+    lab = rank[reg][s.patch]
     if parent is not None:
-        lab = span_vote(g, sub, parent, lab, n)
+        lab = span_vote(g, s.g, parent, lab, n)
         # a part can lose every vote, and areas move: order again over the
         # input's faces (the body stays the body while it holds any face)
         have = np.bincount(lab, minlength=n) > 0

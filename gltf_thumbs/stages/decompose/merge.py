@@ -138,6 +138,27 @@ def pair_stats(pg: PatchGraph, reg: np.ndarray):
     return uk // R, uk % R, Lp, Kp, perim
 
 
+def pair_features(pg: PatchGraph, reg: np.ndarray, lt: np.ndarray | None = None):
+    """Adjacent region pairs of ``reg`` (p,) (regions numbered 0..R-1): (i,
+    j (n,) with i < j, X (n, 6) with the columns 1, log neck, conc, share,
+    dthick, size of ``merge_parts``). ``lt`` (p,): area x log thickness per
+    patch (dthick is 0 without it)."""
+    R = int(reg.max()) + 1
+    area = np.bincount(reg, weights=pg.area, minlength=R)
+    i, j, L, K, perim = pair_stats(pg, reg)
+    small = np.where(area[i] < area[j], i, j)
+    X = np.zeros((len(i), 6))
+    X[:, 0] = 1.0
+    X[:, 1] = np.log(np.maximum(L / np.sqrt(np.maximum(area[small], 1e-300)), 1e-12))
+    X[:, 2] = K / np.maximum(L, 1e-300)
+    X[:, 3] = L / np.maximum(perim[small], 1e-300)
+    if lt is not None:
+        mlt = np.bincount(reg, weights=lt, minlength=R) / np.maximum(area, 1e-300)
+        X[:, 4] = np.abs(mlt[i] - mlt[j])
+    X[:, 5] = np.log(np.maximum(area[small] / float(pg.area.sum()), 1e-12))
+    return i, j, X
+
+
 def merge_parts(
     pg: PatchGraph, reg: np.ndarray, o: DecomposeOptions, thick: np.ndarray | None = None
 ) -> np.ndarray:
@@ -152,31 +173,20 @@ def merge_parts(
       dthick = |mean log thickness of P - of B| (needs ``thick``);
       size  = log of P's share of the total area.
     score = b0 + b1 log(neck) + b2 conc + b3 share + b4 dthick + b5 size,
-    with (b0..b5) = ``o.part_logit`` (missing weights are 0).
+    with (b0..b5) = ``o.part_logit`` (missing weights are 0), fitted by
+    bench/fit_decompose.py. The best-scoring pair is merged first, then the
+    features are computed again.
     """
     reg = np.unique(reg, return_inverse=True)[1].ravel()
-    b = tuple(o.part_logit) + (0.0,) * (6 - len(o.part_logit))
-    b0, b1, b2, b3, b4, b5 = b[:6]
-    total = float(pg.area.sum())
+    b = np.array(tuple(o.part_logit) + (0.0,) * (6 - len(o.part_logit)))[:6]
     lt = np.log(np.maximum(thick, 1e-300)) * pg.area if thick is not None else None
     while True:
-        R = int(reg.max()) + 1
-        if R == 1:
+        if int(reg.max()) == 0:
             return reg
-        area = np.bincount(reg, weights=pg.area, minlength=R)
-        i, j, L, K, perim = pair_stats(pg, reg)
+        i, j, X = pair_features(pg, reg, lt)
         if i.size == 0:
             return reg
-        small = np.where(area[i] < area[j], i, j)
-        neck = L / np.sqrt(np.maximum(area[small], 1e-300))
-        conc = K / np.maximum(L, 1e-300)
-        share = L / np.maximum(perim[small], 1e-300)
-        score = b0 + b1 * np.log(np.maximum(neck, 1e-12)) + b2 * conc + b3 * share
-        if b4 and lt is not None:
-            mlt = np.bincount(reg, weights=lt, minlength=R) / np.maximum(area, 1e-300)
-            score = score + b4 * np.abs(mlt[i] - mlt[j])
-        if b5:
-            score = score + b5 * np.log(np.maximum(area[small] / total, 1e-12))
+        score = X @ b
         k = int(np.argmax(score))
         if score[k] <= 0:
             return reg

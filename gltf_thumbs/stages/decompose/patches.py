@@ -59,7 +59,12 @@ def face_concavity(g: Geo) -> np.ndarray:
 
 
 def patches(g: Geo, n_patches: int) -> tuple[np.ndarray, np.ndarray]:
-    """(k,) patch of each face and (p,) seed face of each patch."""
+    """(k,) patch of each face and (p,) seed face of each patch.
+
+    A voxel's seed is its first face in ``g``'s order, which follows the
+    positions (``prepare``), not the file: a shuffled mesh gets the same
+    patches. (The face nearest the voxel's centre: 0.136 against 0.130 on
+    psb-train, docs/decisions/decompose.md.)"""
     k = len(g.faces)
     if k <= n_patches:
         return np.arange(k), np.arange(k)

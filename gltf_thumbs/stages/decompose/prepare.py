@@ -5,7 +5,9 @@ coincident vertices (one int64 key per quantised position), drops degenerate
 faces, finds the dual edges (face pairs sharing a mesh edge) and the connected
 pieces, makes the winding consistent within each piece (BFS parity, summed by
 pointer doubling) and turns every closed piece's normals outward (signed
-volume). See docs/decisions/decompose.md.
+volume). Vertices and faces come out in an order of their positions, not
+of the file, so the decomposition does not depend on the order a model's
+faces are stored in. See docs/decisions/decompose.md.
 """
 
 from __future__ import annotations
@@ -77,13 +79,7 @@ def prepare(mesh: Mesh) -> Geo:
     diag = float(np.linalg.norm(hi - lo))
     if not diag > 0:
         raise InputError(mesh.source, "mesh has zero extent")
-    # merge coincident vertices (seams of OBJ/glTF files split them)
-    # (one int64 key per position: np.unique over rows is 5x slower)
-    q = np.round((v - lo) / (diag * 1e-9)).astype(np.int64)
-    key = q[:, 0] * np.int64(0x9E3779B1) ^ q[:, 1] * np.int64(0x85EBCA77) ^ q[:, 2]
-    _, first, inv = np.unique(key, return_index=True, return_inverse=True)
-    inv = inv.ravel()
-    vm = v[first]
+    vm, inv = _merge_vertices(v, lo, diag)
     fm = inv[f]
     tri = vm[fm]
     cr = _cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -96,8 +92,14 @@ def prepare(mesh: Mesh) -> Geo:
     )
     if not ok.any():
         raise InputError(mesh.source, "every face is degenerate (zero area)")
-    faces, area = fm[ok], dbl[ok] / 2
-    normal = cr[ok] / dbl[ok, None]
+    # the valid faces in a canonical order (by their sorted merged vertex
+    # indices, which follow the positions): every later sum runs in the same
+    # order whatever the order of the file, so its rounding does too
+    keep = np.flatnonzero(ok)
+    fs = np.sort(fm[keep], axis=1)
+    keep = keep[np.lexsort((fm[keep, 2], fm[keep, 1], fm[keep, 0], fs[:, 2], fs[:, 1], fs[:, 0]))]
+    faces, area = fm[keep], dbl[keep] / 2
+    normal = cr[keep] / dbl[keep, None]
     fa, fb, agree, elen = _dual(faces, vm)
     k = len(faces)
     adj = coo_matrix((np.ones(len(fa)), (fa, fb)), shape=(k, k))
@@ -113,10 +115,10 @@ def prepare(mesh: Mesh) -> Geo:
     return Geo(
         vertices=vm,
         faces=faces,
-        keep=np.flatnonzero(ok),
+        keep=keep,
         area=area,
         normal=normal,
-        centroid=tri[ok].mean(axis=1),
+        centroid=tri[keep].mean(axis=1),
         fa=fa,
         fb=fb,
         elen=elen,
@@ -125,6 +127,19 @@ def prepare(mesh: Mesh) -> Geo:
         diag=diag,
         total_area=float(area.sum()),
     )
+
+
+def _merge_vertices(v: np.ndarray, lo: np.ndarray, diag: float):
+    """Coincident vertices merged (seams of OBJ/glTF files split them):
+    (merged (n', 3), (n,) merged index of each vertex). One int64 key per
+    position (np.unique over rows is 5x slower); merged vertices in key
+    order, each at its group's first position by coordinates, not by file
+    order: a shuffled file gives the same numbers."""
+    q = np.round((v - lo) / (diag * 1e-9)).astype(np.int64)
+    key = q[:, 0] * np.int64(0x9E3779B1) ^ q[:, 1] * np.int64(0x85EBCA77) ^ q[:, 2]
+    inv = np.unique(key, return_inverse=True)[1].ravel()
+    o = np.lexsort((v[:, 2], v[:, 1], v[:, 0], inv))
+    return v[o[np.r_[True, inv[o][1:] != inv[o][:-1]]]], inv
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

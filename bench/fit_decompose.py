@@ -1,0 +1,266 @@
+"""Fit the decomposition's parameters on psb-train, never on the models it is scored on.
+
+The 76 models of ``<corpus>/psb-train`` (four per category, their own
+index.json) are the fitting data; the 38 of ``<corpus>/psb`` are only scored
+(bench_decompose.py). The fit, in order:
+
+1. the second pass's logistic weights (``part_logit``): weighted logistic
+   regression of "the humans put these two regions in one part" (the
+   majority of a model's human segmentations agree that both regions' faces
+   mostly fall in one human segment) on the features of ``merge_parts``
+   (1, log neck, concavity, share), over every adjacent pair of first-pass
+   regions, each pair weighted by the smaller region's share of its model's
+   area; refitted whenever a first-pass parameter changes;
+2. one round of coordinate descent over the swept parameters (GRID, in
+   that order), each value kept when it lowers the mean Rand Index error
+   over the fitting models by MARGIN (1e-4). ``b0_shift`` moves the fitted intercept
+   and ``bk_scale`` scales a fitted weight: the regression scores one merge
+   of first-pass regions, the pass merges greedily until no pair scores
+   above 0, and a wrong merge of a part into the body costs far more Rand
+   Index than a missed one (the fitted intercept alone gives 0.37).
+
+Leave-one-category-out: for each category, the same fit (the logistic
+regression, then the sweep of LOCO_GRID, the intercept's shift, from the
+full fit's values; the other parameters stay the full fit's, for time) on the fitting models
+of the other categories. Everything goes to
+``bench/fit_decompose.json``, which bench_decompose.py reads; the defaults
+in options.py are its "train" values.
+
+    .venv/bin/python bench/fit_decompose.py --corpus ../shared/corpus
+    .venv/bin/python bench/fit_decompose.py --loco-only   # keep "train", redo the folds
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_decompose import rand_index_error, read_seg  # noqa: E402
+
+from gltf_thumbs.options import DecomposeOptions  # noqa: E402
+from gltf_thumbs.stages.decompose.core import face_labels, merge_regions, surface  # noqa: E402
+from gltf_thumbs.stages.decompose.merge import merge_patches, pair_features  # noqa: E402
+from gltf_thumbs.stages.load import load_mesh  # noqa: E402
+
+OUT = Path(__file__).resolve().parent / "fit_decompose.json"
+# options the patch stage depends on, then those the first pass adds
+SURFACE_KEYS = (
+    "n_patches",
+    "split_tau",
+    "split_frac",
+    "split_bend",
+    "refine_edge",
+    "refine_share",
+    "refine_max_faces",
+    "max_radius",
+    "ball_iters",
+    "dilate_steps",
+    "smooth_steps",
+    "convex_weight",
+)
+FIRST_KEYS = SURFACE_KEYS + ("w_thick", "small_region", "small_power", "merge_cost", "adaptive")
+SHIFTS = [-2.0, -1.5, -1.0, -0.75, -0.5, -0.25, 0.0, 0.25]
+SCALES = [0.5, 0.75, 1.0, 1.25, 1.5, 2.0]
+# the logistic fit's adjustments: b0 + b0_shift, bk x bk_scale (k = 1, 2, 3)
+ADJUST = {"b0_shift": 0.0, "b1_scale": 1.0, "b2_scale": 1.0, "b3_scale": 1.0}
+GRID = [
+    ("b0_shift", SHIFTS),
+    ("n_patches", [500, 700, 1000]),
+    ("split_tau", [0.0, 0.08]),
+    ("adaptive", [0.0004, 0.0007, 0.0012]),
+    ("w_thick", [0.02, 0.05, 0.1]),
+    ("b0_shift", SHIFTS),
+    ("b1_scale", SCALES),
+    ("b2_scale", SCALES),
+    ("b3_scale", SCALES),
+    ("b0_shift", SHIFTS),
+    ("tube_thick", [2.0, 3.0, 4.0, 6.0]),
+    ("tube_conc", [0.0, 0.01, 0.02, 0.04]),
+    ("min_part_area", [0.005, 0.0075, 0.01, 0.015]),
+]
+LOCO_GRID = [("b0_shift", [-1.0, -0.75, -0.5])]
+MARGIN = 1e-4
+# the joint objective (docs/decisions/decompose.md): after the RI fit, values
+# the thumbnails need. tube_thick 2 fitted 0.0026 better than 4 on psb-train
+# (0.1076 / 0.1102), within one model's flip, and cuts the generated mug's
+# ring handle in two (tests/test_decompose.py); 4 keeps it one part.
+THUMBNAILS = {"tube_thick": 4.0}
+FITTED = ("part_logit",) + tuple(dict.fromkeys(k for k, _ in GRID if k not in ADJUST))
+
+
+class Model:
+    """One fitting model: mesh, human segmentations, cached stages."""
+
+    def __init__(self, corpus: Path, entry: dict):
+        self.name = Path(entry["path"]).stem
+        self.category = entry["category"]
+        self.mesh = load_mesh(corpus / entry["path"])
+        segs = [read_seg(corpus / s) for s in entry["human_segmentations"]]
+        self.segs = [s for s in segs if s.size == len(self.mesh.faces)]
+        self._surf: dict = {}
+        self._first: dict = {}
+
+    def surface(self, o: DecomposeOptions):
+        key = tuple(getattr(o, k) for k in SURFACE_KEYS)
+        if key not in self._surf:
+            if len(self._surf) >= 2:
+                self._surf.pop(next(iter(self._surf)))
+            self._surf[key] = surface(self.mesh, o)
+        return self._surf[key]
+
+    def first(self, o: DecomposeOptions) -> np.ndarray:
+        key = tuple(getattr(o, k) for k in FIRST_KEYS)
+        if key not in self._first:
+            if len(self._first) >= 8:
+                self._first.pop(next(iter(self._first)))
+            s = self.surface(o)
+            self._first[key] = merge_patches(s.pg, s.thick, s.g.total_area, o)
+        return self._first[key]
+
+    def score(self, o: DecomposeOptions) -> float:
+        s = self.surface(o)
+        reg, _ = merge_regions(s, self.first(o), o)
+        lab = face_labels(self.mesh, s, reg)
+        return float(np.mean([rand_index_error(lab, h) for h in self.segs]))
+
+    def pairs(self, o: DecomposeOptions):
+        """(X (n, 6), y (n,) humans say one part, w (n,)) over the adjacent
+        first-pass region pairs."""
+        s = self.surface(o)
+        reg = np.unique(self.first(o), return_inverse=True)[1].ravel()
+        lt = np.log(np.maximum(s.thick, 1e-300)) * s.pg.area
+        i, j, X = pair_features(s.pg, reg, lt)
+        R = int(reg.max()) + 1
+        src = s.g0.keep[s.parent] if s.parent is not None else s.g0.keep
+        fr = reg[s.patch]
+        votes = np.zeros(len(i))
+        for h in self.segs:
+            hl = np.unique(h, return_inverse=True)[1].ravel()[src]
+            H = int(hl.max()) + 1
+            ov = np.bincount(fr * H + hl, weights=s.g.area, minlength=R * H).reshape(R, H)
+            maj = ov.argmax(axis=1)
+            votes += maj[i] == maj[j]
+        area = np.bincount(reg, weights=s.pg.area, minlength=R) / s.pg.area.sum()
+        return X, votes * 2 >= len(self.segs), np.minimum(area[i], area[j])
+
+
+def fit_logit(models: list[Model], o: DecomposeOptions, cols=(0, 1, 2, 3), ridge=1e-3):
+    """Weighted logistic regression (Newton) of the pairs of ``models``."""
+    data = [m.pairs(o) for m in models]
+    X = np.vstack([d[0] for d in data])[:, list(cols)]
+    y = np.concatenate([d[1] for d in data]).astype(float)
+    w = np.concatenate([d[2] for d in data])
+    w = w / w.mean()
+    beta = np.zeros(X.shape[1])
+    for _ in range(50):
+        p = 1 / (1 + np.exp(-np.clip(X @ beta, -30, 30)))
+        H = X.T @ ((w * p * (1 - p))[:, None] * X) + ridge * np.eye(len(beta))
+        step = np.linalg.solve(H, X.T @ (w * (y - p)) - ridge * beta)
+        beta = beta + step
+        if np.abs(step).max() < 1e-9:
+            break
+    return tuple(round(float(b), 3) for b in beta)
+
+
+def evaluate(models: list[Model], o: DecomposeOptions) -> float:
+    return float(np.mean([m.score(o) for m in models]))
+
+
+def with_logit(models, o: DecomposeOptions, adj: dict, base=None) -> DecomposeOptions:
+    """``o`` with the logistic weights fitted on ``models`` (or ``base``),
+    then adjusted by ``adj`` (ADJUST's keys)."""
+    b = base or fit_logit(models, o)
+    part = (b[0] + adj["b0_shift"],) + tuple(b[k] * adj[f"b{k}_scale"] for k in (1, 2, 3))
+    return dataclasses.replace(o, part_logit=tuple(round(float(x), 3) for x in part))
+
+
+def fit(models: list[Model], start: DecomposeOptions, grid, adj=None, log=print):
+    """Coordinate descent over ``grid`` from ``start``; the logistic weights
+    are fitted first and again whenever a first-pass parameter moves.
+    Returns (options, adjustments of the logistic fit, mean RI error)."""
+    adj = dict(adj or ADJUST)
+    base = fit_logit(models, start)
+    o = with_logit(models, start, adj, base)
+    best = evaluate(models, o)
+    log(f"  start {best:.4f} logistic fit {base}, part_logit={o.part_logit}")
+    for key, values in grid:
+        for v in values:
+            if v == (adj[key] if key in adj else getattr(o, key)):
+                continue
+            t0 = time.perf_counter()
+            if key in adj:
+                a2, b2 = {**adj, key: v}, base
+                cand = with_logit(models, o, a2, base)
+            else:
+                a2, cand = adj, dataclasses.replace(o, **{key: v})
+                b2 = fit_logit(models, cand) if key in FIRST_KEYS else base
+                cand = with_logit(models, cand, a2, b2)
+            e = evaluate(models, cand)
+            log(f"  {key}={v}: {e:.4f} ({time.perf_counter() - t0:.0f} s)")
+            if e < best - MARGIN:
+                best, o, adj, base = e, cand, a2, b2
+        log(f"  -> {key}={adj[key] if key in adj else getattr(o, key)} ({best:.4f})")
+    return o, adj, best
+
+
+def fitted(o: DecomposeOptions) -> dict:
+    return {k: getattr(o, k) for k in FITTED}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--corpus", default="../shared/corpus")
+    ap.add_argument("--out", default=str(OUT))
+    ap.add_argument("--loco-only", action="store_true", help="keep the file's train fit")
+    ap.add_argument("--only", default="", help="comma-separated categories (a quick look)")
+    args = ap.parse_args(argv)
+    corpus = Path(args.corpus)
+    index = json.loads((corpus / "psb-train" / "index.json").read_text())
+    entries = [e for e in index if e.get("human_segmentations")]
+    if args.only:
+        entries = [e for e in entries if e["category"] in args.only.split(",")]
+    models = [Model(corpus, e) for e in entries]
+    print(f"{len(models)} fitting models from {corpus / 'psb-train'}", flush=True)
+
+    def log(msg):
+        print(msg, flush=True)
+
+    out = Path(args.out)
+    if args.loco_only:
+        res = json.loads(out.read_text())
+        o = dataclasses.replace(DecomposeOptions(), **_tuples(res["train"]))
+        adj = res["adjust"]
+    else:
+        log("train (all fitting models):")
+        o, adj, err = fit(models, DecomposeOptions(), GRID, log=log)
+        o = dataclasses.replace(o, **THUMBNAILS)
+        e2 = evaluate(models, o)
+        log(f"with {THUMBNAILS} for the thumbnails: {e2:.4f}")
+        res = dict(train=fitted(o), adjust=adj, train_ri_fit=round(err, 4), train_ri=round(e2, 4))
+        out.write_text(json.dumps(res, indent=1) + "\n")
+    res["loco"] = {}
+    for cat in sorted({m.category for m in models}):
+        log(f"without {cat}:")
+        rest = [m for m in models if m.category != cat]
+        oc, _, err = fit(rest, o, LOCO_GRID, adj=adj, log=log)
+        res["loco"][cat] = dict(fitted(oc), fold_ri=round(err, 4))
+        out.write_text(json.dumps(res, indent=1) + "\n")
+    log(f"wrote {out}")
+    return 0
+
+
+def _tuples(d: dict) -> dict:
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k in FITTED}
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
