@@ -170,21 +170,24 @@ def _boxes(name: str):
         m = trimesh.creation.box((1, 1, 1))
     elif name == "box":
         m = trimesh.creation.box((2, 1, 0.5))
-    else:  # an L-bracket: two plates at a right angle, one solid
+    else:  # an L-bracket: two plates at a right angle, one part each
         plates = [trimesh.creation.box((2, 0.4, 1), trimesh.transformations.translation_matrix((1, 0.2, 0.5))),
                   trimesh.creation.box((0.4, 2, 1), trimesh.transformations.translation_matrix((0.2, 1.0, 0.5)))]  # fmt: skip
-        m = trimesh.boolean.union(plates, engine="manifold")
+        m = trimesh.util.concatenate(plates)
+    # the parts are given (this tests describe, not decompose: the decomposition of a
+    # 28-face L-bracket is one part or two plates depending on its patch count)
+    labels = np.repeat(np.arange(len(m.faces) // 12, dtype=np.int32), 12)
     m.apply_transform(turn)
-    return Mesh(np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)), turn[:3, :3].T
+    mesh = Mesh(np.asarray(m.vertices, float), np.asarray(m.faces, np.int64))
+    return mesh, turn[:3, :3].T, Decomposition(labels, int(labels.max()) + 1)
 
 
 @pytest.mark.parametrize("name", ["cube", "box", "L-bracket"])
 def test_man_made_parts_get_square_face_aligned_rings(name):
     from gltf_thumbs.gltf import codec
-    from gltf_thumbs.stages.decompose.core import decompose
 
-    mesh, faces = _boxes(name)
-    d = codec.roundtrip(describe(mesh, decompose(mesh)))  # as the glb stores it
+    mesh, faces, parts = _boxes(name)
+    d = codec.roundtrip(describe(mesh, parts))  # as the glb stores it
     for part in d.parts:
         # face-aligned: each axis of the frame is one of the model's face directions
         np.testing.assert_allclose(np.abs(faces @ part.rotation).max(axis=0), 1.0, atol=1e-6)
@@ -192,7 +195,7 @@ def test_man_made_parts_get_square_face_aligned_rings(name):
         full = (part.radii > 0.9 * part.radii.max(axis=0)).all(axis=1)
         assert part.exponents is not None and full.sum() >= 0.5 * part.n_slices
         assert (part.exponents[full] >= 12).all(), part.exponents
-    off = describe(mesh, decompose(mesh), DescribeOptions(flat_share=2.0))
+    off = describe(mesh, parts, DescribeOptions(flat_share=2.0))
     assert all(p.exponents is None for p in off.parts)
 
 
@@ -210,7 +213,7 @@ def test_cube_thumbnail_reaches_its_corners(tmp_path):
     from gltf_thumbs.gltf.glb import read_glb
     from gltf_thumbs.pipeline import convert, regenerate
 
-    mesh, faces = _boxes("cube")
+    mesh, faces, _ = _boxes("cube")
     out = tmp_path / "cube.glb"
     r = convert(write_obj(tmp_path / "cube.obj", mesh.vertices, mesh.faces), out, lods=(7,))
     again = regenerate(out, tmp_path / "again.glb", lods=(7,))  # the exponents are stored

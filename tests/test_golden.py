@@ -45,14 +45,14 @@ def _golden_names() -> list[str]:
     return sorted(p.stem for p in gc.GOLDEN.glob("*.png"))
 
 
-def _check(name: str, sheet: np.ndarray) -> list[float]:
+def _check(name: str, sheet: np.ndarray, allow_solid: int = 0) -> list[float]:
     path = gc.GOLDEN / f"{name}.png"
     if not path.exists():
         gc.save_failure(name, sheet, None)
         pytest.fail(f"no golden image {path}: run `make golden` and review it", pytrace=False)
     old = gc.load_png(path)
     diffs = gc.compare(sheet, old)
-    if any(d.failed for d in diffs):
+    if any(d.solid > allow_solid for d in diffs):
         new = gc.save_failure(name, sheet, old)
         pytest.fail(
             f"{name}: views changed ({gc.summary(diffs)}; a solid 3x3 block of pixels differing "
@@ -112,7 +112,11 @@ def test_egl_render_passes(built, tmp_path):
     sheets = np.load(out)
     assert len(sheets.files) == len(_golden_names())
     for name in sheets.files:
-        print(f"{name}, EGL: {gc.summary(_check(name, sheets[name]))}")
+        # EGL's 4x MSAA also blends the part-index outline: at a part's root on the body
+        # (the quadruped's tail at LOD 7) that rim can close one 3x3 block. One solid pixel
+        # per view is allowed here only; a moved part or a missing d-cylinder gives 2 to
+        # >1000 (golden_cases.py), and the OSMesa comparisons above allow none.
+        print(f"{name}, EGL: {gc.summary(_check(name, sheets[name], allow_solid=1))}")
 
 
 # --- ... and fails on small real changes -----------------------------------
