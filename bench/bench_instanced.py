@@ -8,7 +8,8 @@ LOD files, our renderer's reader expands them to triangles (the file as a
 viewer sees it), and the silhouette IoU over 14 views against the source
 (bench/_quality_metrics.py) and the bytes are measured, beside the baked
 ``--split`` files of the same run. Prints medians per LOD and the median
-per-model difference to the baked file (and to the default variant).
+per-model difference to the baked file (and to the default variant), then
+each variant's silhouette IoU against the baked file's own silhouettes.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ VARIANTS = {
     "short rotations": dataclasses.replace(D, rotation_bits=16),
     "nseg 8": dataclasses.replace(D, nseg=8),
     "no area growth": dataclasses.replace(D, area_rings=False),
+    "fit to slices": dataclasses.replace(D, fit="slices"),
 }
 
 
@@ -73,10 +75,12 @@ def run_model(path: Path, variants: dict) -> list[dict]:
         files.update({name: instanced_glb_bytes(r.descriptor, r.geometry.thumbnails, {}, opts,
                                                 [budget], store_descriptor=False)
                       for name, opts in variants.items()})  # fmt: skip
+        ref_baked = qm.reference(*triangles_of(baked, budget))  # the baked file's own silhouettes
         for name, data in files.items():
-            iou, _ = qm.silhouette_iou(ref, *triangles_of(data, budget))
+            tris = triangles_of(data, budget)
+            iou, _ = qm.silhouette_iou(ref, *tris)
             rows.append({"model": path.stem, "lod": budget, "variant": name, "iou": iou,
-                         "bytes": len(data)})  # fmt: skip
+                         "iou_baked": qm.silhouette_iou(ref_baked, *tris)[0], "bytes": len(data)})  # fmt: skip
     whole = instanced_glb_bytes(r.descriptor, r.geometry.thumbnails, {}, D, settings={})
     rows.append({"model": path.stem, "lod": 0, "variant": "whole", "bytes": len(whole),
                  "baked_whole": len(r.glb)})  # fmt: skip
@@ -100,6 +104,13 @@ def table(rows: list[dict], variants: list[str]) -> str:
                          f"worst {worst:+.3f}) | {np.median([r['bytes'] for r in mine]):.0f}")  # fmt: skip
             del at
         out.append(f"| {v} | " + " | ".join(cells) + " |")
+    out += ["\nSilhouette IoU against the baked file of the same LOD (14 views), median (worst):\n",
+            "| variant | " + " | ".join(f"LOD {b}" for b in LODS) + " |", "|---|" + "---|" * len(LODS)]  # fmt: skip
+    for v in variants:
+        got = [[r["iou_baked"] for r in rows if r["lod"] == b and r["variant"] == v] for b in LODS]
+        out.append(
+            f"| {v} | " + " | ".join(f"{np.median(g):.3f} ({min(g):.3f})" for g in got) + " |"
+        )
     whole = [r for r in rows if r["variant"] == "whole"]
     out.append(f"\nWhole 3-LOD file with the parts descriptor, median: instanced "
                f"{np.median([r['bytes'] for r in whole]):.0f} B, baked "

@@ -202,6 +202,10 @@ class InstancedOptions:
     # baked tube does (off: IoU +0.003/+0.004 at LOD 20/50, -0.004 at LOD 7,
     # and further from the baked file's silhouette)
     area_rings: bool = True
+    # what each frustum is fitted to: "rings" = the baked tube's profile over
+    # the d-cylinder (linear between its fitted rings), "slices" = the slices'
+    # own radii and centres (docs/decisions/instanced.md)
+    fit: str = "rings"
 
 
 @dataclass(frozen=True)

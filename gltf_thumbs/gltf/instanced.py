@@ -6,8 +6,9 @@ Public: ``fit_instances(descriptor, thumbnail, options) -> Instances``,
 files), ``instanced_path(out)``, ``unit_frustum(taper, nseg)``.
 
 Each d-cylinder becomes an independent elliptic frustum fitted by least
-squares to the slices it covers: its centre line is the line fitted to the
-slices' centres, its radii ``(a, b) * f(u)`` with the profile
+squares to the baked tube's profile over it (linear between the part's
+rings fitted to all its slices; ``InstancedOptions.fit``): its centre line
+that profile's centre line, its radii ``(a, b) * f(u)`` with the profile
 ``f(u) = 1 + (taper - 1) u`` (u from the wide end to the narrow one), the
 taper taken from a small family (``InstancedOptions.tapers``) and the
 direction, both chosen by the least residual. A LOD is then one node per
@@ -33,7 +34,7 @@ import numpy as np
 from .. import __version__
 from ..options import EXTRAS_KEY, InstancedOptions
 from ..stages.geometry import _strip as tube_strip
-from ..stages.geometry import ring_x
+from ..stages.geometry import fit_rings, ring_x
 from ..types import PartsDescriptor, Thumbnail
 from .codec import Blob, encode_parts, encode_thumbnail
 from .container import pack_glb
@@ -76,7 +77,7 @@ def fit_instances(
     tapers = np.asarray(options.tapers, np.float64)
     grow = np.sqrt((2 * np.pi / nseg) / np.sin(2 * np.pi / nseg)) if options.area_rings else 1.0
     box_grow = _box_grow(nseg) if options.area_rings else 1.0
-    fits, geo, boxes = [], [], []
+    fits, geo, boxes, rings = [], [], [], {}
     for c in thumbnail.cylinders:
         part = descriptor.parts[c.part]
         sl = slice(c.first, c.last + 1)
@@ -86,7 +87,7 @@ def fit_instances(
         if xb - xa <= 0:  # a one-slice d-cylinder: its own slab
             xa, xb = part.x0 + c.first * part.dx, part.x0 + (c.last + 1) * part.dx
         u = (part.slice_x()[sl] - xa) / (xb - xa)
-        centres, radii = part.centers[sl], part.radii[sl]
+        centres, radii = _targets(part, c, thumbnail, u, options.fit, rings)
         slope, icpt = np.polyfit(u, centres, 1) if len(u) > 1 else (np.zeros(2), centres[0])
         box = part.exponents is not None and float(part.exponents[sl].mean()) >= BOX_EXPONENT
         fits.append(_fit_profiles(u, radii * (box_grow if box else grow), tapers))
@@ -115,6 +116,29 @@ def fit_instances(
     part, cls, t, q, s = zip(*rows)  # a thumbnail has at least one d-cylinder
     return Instances(thumbnail.budget, np.array(part), np.array(cls), np.array(t), np.array(q),
                      np.array(s, np.float64))  # fmt: skip
+
+
+def _targets(part, c, thumbnail: Thumbnail, u: np.ndarray, fit: str, rings: dict):
+    """(centres, radii) the frustum of d-cylinder ``c`` is fitted to, at its slices.
+
+    "rings": the baked tube's profile there, linear between its rings (the
+    part's rings of this LOD fitted to all its slices, ``geometry.fit_rings``,
+    cached in ``rings``); "slices": the slices' own measurements.
+    """
+    sl = slice(c.first, c.last + 1)
+    if fit == "slices":
+        return part.centers[sl], part.radii[sl]
+    if fit != "rings":
+        raise ValueError(f"InstancedOptions.fit must be 'rings' or 'slices', not {fit!r}")
+    if c.part not in rings:
+        cuts = sorted(
+            {s for d in thumbnail.cylinders if d.part == c.part for s in (d.first, d.last)}
+        )
+        rings[c.part] = (np.array(cuts), *fit_rings(part, np.array(cuts))[:2])
+    cuts, centres, radii = rings[c.part]
+    i, j = np.searchsorted(cuts, [c.first, c.last])
+    t = np.clip(u, 0.0, 1.0)[:, None]
+    return centres[i] * (1 - t) + centres[j] * t, radii[i] * (1 - t) + radii[j] * t
 
 
 def _fit_profiles(u: np.ndarray, radii: np.ndarray, tapers: np.ndarray) -> list:
