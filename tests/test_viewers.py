@@ -127,8 +127,12 @@ def _our_triangles(path: Path, scene: str | None = None) -> np.ndarray:
 
 
 def _canonical(tris: np.ndarray) -> np.ndarray:
-    """Triangles as a sorted array, each starting at its smallest corner (winding kept)."""
+    """Triangles as a sorted array, each starting at its smallest corner (winding kept).
+    Triangles with two corners at one point draw nothing and are left out (a strip's
+    joins, and a cap's corner where a ring closes on itself, repeat a position)."""
     tris = np.round(np.asarray(tris, np.float64), 5)
+    same = (tris[:, 0] == tris[:, 1]) | (tris[:, 1] == tris[:, 2]) | (tris[:, 0] == tris[:, 2])
+    tris = tris[~same.all(axis=1)]
     out = np.empty_like(tris)
     for k, t in enumerate(tris):
         i = min(range(3), key=lambda j: tuple(t[j]))
