@@ -174,7 +174,7 @@ class GeometryOptions:
     sagitta_px: float = 0.5
     reference_px: int = 256
     # ring values: "fit" = least-squares fit of the tube to every slice
-    # (geometry.fit_rings); "ends" = the measurements of the d-cylinders' end
+    # (gltf/tube.fit_rings); "ends" = the measurements of the d-cylinders' end
     # slices, as in the paper (rings then shared by every LOD)
     rings: str = "fit"
     # fitted rings: grow the radii so each ring's polygon has its ellipse's area

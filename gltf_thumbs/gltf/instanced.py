@@ -33,12 +33,11 @@ import numpy as np
 
 from .. import __version__
 from ..options import EXTRAS_KEY, InstancedOptions
-from ..stages.geometry import _strip as tube_strip
-from ..stages.geometry import fit_rings, ring_x
 from ..types import PartsDescriptor, Thumbnail
 from .codec import Blob, encode_parts, encode_thumbnail
 from .container import pack_glb
 from .glb import part_colour
+from .tube import fit_rings, ring_x, tube_strip
 
 EXTENSION = "EXT_mesh_gpu_instancing"
 TILT_ASPECT = 2.0  # the axis follows the centre line when length >= this x the larger radius
@@ -122,7 +121,7 @@ def _targets(part, c, thumbnail: Thumbnail, u: np.ndarray, fit: str, rings: dict
     """(centres, radii) the frustum of d-cylinder ``c`` is fitted to, at its slices.
 
     "rings": the baked tube's profile there, linear between its rings (the
-    part's rings of this LOD fitted to all its slices, ``geometry.fit_rings``,
+    part's rings of this LOD fitted to all its slices, ``tube.fit_rings``,
     cached in ``rings``); "slices": the slices' own measurements.
     """
     sl = slice(c.first, c.last + 1)
