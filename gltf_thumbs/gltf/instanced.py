@@ -5,23 +5,18 @@ Public: ``fit_instances(descriptor, thumbnail, options) -> Instances``,
 ``instanced_files(out, ...)`` (``OUT.instanced.glb`` and its ``--split``
 files), ``instanced_path(out)``, ``unit_frustum(taper, nseg)``.
 
-Each d-cylinder becomes an independent elliptic frustum fitted by least
-squares to the baked tube's profile over it (linear between the part's
-rings fitted to all its slices; ``InstancedOptions.fit``): its centre line
-that profile's centre line, its radii ``(a, b) * f(u)`` with the profile
-``f(u) = 1 + (taper - 1) u`` (u from the wide end to the narrow one), the
-taper taken from a small family (``InstancedOptions.tapers``) and the
-direction, both chosen by the least residual. A LOD is then one node per
-taper class drawing a unit frustum (radius 1 at x = -1, radius ``taper`` at
-x = +1, ``nseg`` segments, caps from its end rings) with
-``EXT_mesh_gpu_instancing``: per-instance TRANSLATION and SCALE (float, the
-only type the extension allows), ROTATION (normalized byte) and the
-part colour as ``_COLOR_0`` (normalized unsigned byte RGB, linear; three.js
-reads it into ``InstancedMesh.instanceColor``) over one white material. Unit
-frustums are stored with ``KHR_mesh_quantization`` (normalized byte
-positions and normals) and shared by every LOD. The descriptors are stored
-as in the baked glb. Measurements and rejected variants:
-docs/decisions/instanced.md.
+Each d-cylinder becomes an elliptic frustum fitted by least squares to the
+baked tube's profile over it (linear between the part's rings fitted to all
+its slices; ``InstancedOptions.fit``): that profile's centre line, radii
+``(a, b) * (1 + (taper - 1) u)`` (u from the wide end), the taper (one of
+``InstancedOptions.tapers``) and direction of least residual. A LOD is one
+node per taper class drawing a capped unit frustum (radius 1 at x = -1,
+``taper`` at x = +1) with ``EXT_mesh_gpu_instancing``: per-instance
+TRANSLATION and SCALE (float), ROTATION (normalized byte) and the part colour
+as ``_COLOR_0`` (normalized ubyte RGB, linear; three.js' ``instanceColor``),
+one white material. Unit frustums use ``KHR_mesh_quantization`` and serve
+every LOD; the descriptors are stored as in the baked glb. Measurements and
+rejected variants: docs/decisions/instanced.md.
 """
 
 from __future__ import annotations

@@ -2,26 +2,21 @@
 
 Public entry point: ``approximate(descriptor, budget, options) -> Thumbnail``.
 
-A d-cylinder spans slices ``first..last`` of one part and models it as the
-linear interpolation of its two end slices' skeleton points and radii (an
-elliptic frustum); consecutive d-cylinders of a part share their end slice.
-Its error is the paper's E = w1*psi1 + w2*psi2 + w3*psi3 (surface from the
-ellipse perimeters, location from the skeleton offset, volume from the
-ellipse areas), each slice weighted by its thickness over the model's
-diagonal D, so errors of different parts compare in one priority queue.
-No part is lost: every significant part (``significant_parts``: the
-decomposition's ``min_part_area`` rule) starts as one d-cylinder, even when
-they outnumber the budget; then, greedily and deterministically, the
-d-cylinder whose E falls most is cut at its best slice (``split="gain"``;
-"worst" and "best" are the paper's rule and a variant) until the LOD holds
-``budget`` d-cylinders or nothing is worth cutting. The cuts of a smaller
-budget are a prefix of a larger one's, so LODs nest. With
-``strict_budget`` the budget is a hard limit: when the parts outnumber it,
-``keep`` chooses which to show ("silhouette": the main body, then the part
-adding the most to the silhouette; "volume": the largest) and the others
-are listed in ``parts_dropped``.
-
-Measurements and rejected variants: docs/decisions/approximate.md.
+A d-cylinder spans slices ``first..last`` of one part: the linear
+interpolation of its end slices' skeleton points and radii (an elliptic
+frustum); consecutive d-cylinders of a part share their end slice. Its error
+is the paper's E = w1*psi1 + w2*psi2 + w3*psi3 (surface from the ellipse
+perimeters, location from the skeleton offset, volume from the ellipse
+areas), each slice weighted by its thickness over the model's diagonal D, so
+all parts compare in one priority queue. Every significant part
+(``significant_parts``) starts as one d-cylinder, even past the budget; then,
+deterministically, the d-cylinder whose E falls most is cut at its best slice
+(``split="gain"``; "worst" and "best": the paper's rule and a variant) until
+the LOD holds ``budget`` or nothing is worth cutting; a smaller budget's cuts
+are a prefix of a larger one's, so LODs nest. With ``strict_budget`` the
+budget is a hard limit: ``keep`` ("silhouette" or "volume") picks the parts
+shown, the others are listed in ``parts_dropped``. Measurements and rejected
+variants: docs/decisions/approximate.md.
 """
 
 from __future__ import annotations
