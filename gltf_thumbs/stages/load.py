@@ -2,25 +2,21 @@
 
 Public entry point: ``load_mesh(path, options) -> Mesh``.
 
-Design:
-- The mesh stays in the source's own frame and units; scenes (glTF, 3MF,
-  multi-object OBJ) are flattened with their node transforms.
-- Faces keep their order and count (``process=False``), so a per-face label
-  file lines up with the input's faces (the Princeton ``.seg`` format).
-  Coincident vertices are merged by exact position only, which connects the
-  triangle soups of STL files without moving or dropping any face. Two
-  exceptions, each recorded in ``Mesh.notes``: a flat model becomes a slab
-  (its faces first, then the added ones) and one above
-  ``simplify_above`` faces is simplified by QEM (``solid.py``).
-- Everything wrong with the input becomes an ``InputError`` with a one-line
-  reason: checks that are cheap and precise run before trimesh (existence,
-  size, extension, magic bytes, glTF resource URIs and structure), the rest
-  after it (no faces, non-finite values, indices out of range, no surface,
-  too many pieces). Decisions and numbers: docs/decisions/load.md.
-- glTF resources are checked before anything is read: a buffer or image URI
-  that is absolute, has a scheme (http:, file:, ...) or resolves outside the
-  file's folder is refused, so a hostile asset cannot make us read
-  ``/etc/passwd`` or reach the network. ``data:`` URIs are fine.
+The mesh stays in the source's own frame and units; scenes (glTF, 3MF,
+multi-object OBJ) are flattened with their node transforms. Faces keep their
+order and count (``process=False``), so a per-face label file (the Princeton
+``.seg`` format) lines up; coincident vertices are merged by exact position
+only, which joins STL triangle soups without moving or dropping a face. Two
+exceptions, each recorded in ``Mesh.notes``: a flat model becomes a slab (its
+faces first, then the added ones) and one above ``simplify_above`` faces is
+simplified by QEM (``solid.py``). Everything wrong with the input is an
+``InputError`` with a one-line reason: cheap, precise checks run before
+trimesh (existence, size, extension, magic bytes, glTF structure and resource
+URIs: one that is absolute, has a scheme or leaves the file's folder is
+refused before anything is read, so a hostile asset cannot read
+``/etc/passwd`` or reach the network; ``data:`` URIs are fine), the rest after
+it (no faces, non-finite values, indices out of range, no surface, too many
+pieces). Decisions and numbers: docs/decisions/load.md.
 """
 
 from __future__ import annotations
