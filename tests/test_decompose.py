@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from bench_decompose import rand_index_error, shuffled  # bench/ is on pytest's pythonpath
 from helpers import CORPUS  # ../shared/corpus or $GLTF_THUMBS_CORPUS
 from meshes import sd_capsule, sd_sphere, sd_torus_xz, surface_nets
 
@@ -55,18 +56,6 @@ def mug():
     ]
     v, f, owner = surface_nets(parts, (-0.9, -0.9, -1.3), (1.75, 0.9, 1.3), 0.035)
     return v, f, owner
-
-
-def rand_index_error(a, b):
-    a = np.unique(a, return_inverse=True)[1].ravel()
-    b = np.unique(b, return_inverse=True)[1].ravel()
-    cell = np.unique(a * (b.max() + 1) + b, return_counts=True)[1].astype(float)
-    pairs = lambda x: float((x * (x - 1) / 2).sum())  # noqa: E731
-    n = a.size
-    dis = (
-        pairs(np.bincount(a).astype(float)) + pairs(np.bincount(b).astype(float)) - 2 * pairs(cell)
-    )
-    return dis / (n * (n - 1) / 2)
 
 
 def check_contract(mesh: Mesh, d: Decomposition):
@@ -306,17 +295,6 @@ def test_mixed_winding_is_made_consistent():
     mixed[flip] = mixed[flip][:, ::-1]
     a, b = decompose(Mesh(v, f)), decompose(Mesh(v, mixed))
     assert rand_index_error(a.face_labels, b.face_labels) < 0.01
-
-
-def shuffled(mesh: Mesh, seed: int = 0) -> tuple[Mesh, np.ndarray]:
-    """``mesh`` with its faces and its vertices stored in a random order, and
-    (m,) the input face of each shuffled face."""
-    rng = np.random.default_rng(seed)
-    pf = rng.permutation(len(mesh.faces))
-    pv = rng.permutation(len(mesh.vertices))
-    new_index = np.empty_like(pv)
-    new_index[pv] = np.arange(len(pv))
-    return Mesh(mesh.vertices[pv], new_index[mesh.faces[pf]], mesh.source), pf
 
 
 def assert_order_free(mesh: Mesh, seeds=(0, 1)):
