@@ -36,14 +36,16 @@ from gltf_thumbs.renderer import load_model  # noqa: E402
 
 LODS = (7, 20, 50)
 D = InstancedOptions()
+GRID = tuple(round(1 - 0.05 * i, 2) for i in range(17))  # 1.0 .. 0.2 in steps of 0.05
 VARIANTS = {
     "default": D,
-    "4 classes always": dataclasses.replace(D, per_class=1),
-    "1 class a LOD": dataclasses.replace(D, per_class=10**6),
-    "no taper": dataclasses.replace(D, tapers=(1.0,)),
-    "8 tapers": dataclasses.replace(
-        D, tapers=(1.0, 0.875, 0.75, 0.625, 0.5, 0.375, 0.25, 0.125), per_class=1
+    "family of 4 (before)": dataclasses.replace(
+        D, tapers=(1.0, 0.75, 0.5, 0.25), per_class=12, max_classes=4
     ),  # fmt: skip
+    "1 class a LOD": dataclasses.replace(D, per_class=10**6),
+    "at most 3 classes": dataclasses.replace(D, max_classes=3),
+    "no taper": dataclasses.replace(D, tapers=(1.0,)),
+    "17 tapers 4 classes": dataclasses.replace(D, tapers=GRID, max_classes=4),
     "short rotations": dataclasses.replace(D, rotation_bits=16),
     "nseg 8": dataclasses.replace(D, nseg=8),
     "no area growth": dataclasses.replace(D, area_rings=False),

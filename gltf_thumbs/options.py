@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from .errors import InputError
 
 DEFAULT_LODS: tuple[int, ...] = (7, 20, 50)
-DESCRIPTOR_VERSION = "2.0.0"
+DESCRIPTOR_VERSION = "3.0.0"
 EXTRAS_KEY = "gltf_thumbs"
 
 
@@ -191,10 +191,13 @@ class InstancedOptions:
     # also write OUT.instanced.glb: each d-cylinder one EXT_mesh_gpu_instancing
     # instance of a unit frustum (three.js, the gallery; not f3d or Blender)
     enabled: bool = False
-    # the family of unit frustums: narrow-end radius over wide-end radius
-    tapers: tuple[float, ...] = (1.0, 0.75, 0.5, 0.25)
-    # a LOD of n d-cylinders uses at most ceil(n / per_class) of the tapers
-    per_class: int = 12
+    # the family of unit frustums: narrow-end radius over wide-end radius; a
+    # LOD draws the few of them that fit its d-cylinders best
+    tapers: tuple[float, ...] = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2)
+    # a LOD of n d-cylinders uses at most ceil(n / per_class) of the tapers,
+    # and at most max_classes (each costs ~0.6 KB of JSON a LOD)
+    per_class: int = 10
+    max_classes: int = 2
     nseg: int = 12  # segments around every unit frustum
     # normalized byte quaternions (16 = short: IoU within 0.001, 4 bytes more each)
     rotation_bits: int = 8

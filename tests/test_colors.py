@@ -155,7 +155,7 @@ def test_colors_in_the_descriptor_follow_the_schema(tmp_path):
     assert len(parts["colors"]) == parts["count"]
     schema = json.loads(
         resources.files("gltf_thumbs")
-        .joinpath("gltf/schema/gltf_thumbs-2.0.0.schema.json")
+        .joinpath("gltf/schema/gltf_thumbs-3.0.0.schema.json")
         .read_text()
     )
     check = {**schema, "$ref": "#/$defs/parts"}

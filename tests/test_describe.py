@@ -235,5 +235,5 @@ def _schema() -> dict:
     import json
     from importlib import resources
 
-    path = resources.files("gltf_thumbs").joinpath("gltf/schema/gltf_thumbs-2.0.0.schema.json")
+    path = resources.files("gltf_thumbs").joinpath("gltf/schema/gltf_thumbs-3.0.0.schema.json")
     return json.loads(path.read_text())

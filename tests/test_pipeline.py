@@ -39,7 +39,7 @@ def test_layout(converted):
         assert all(k.startswith(scene["name"] + "/part") for k in kids)
     budgets = {t.budget: len(t.cylinders) for t in c.thumbnails}
     assert budgets == {7: 7, 20: 20, 50: 50}  # lod7: one d-cylinder for each of 7 parts
-    assert c.version == "2.0.0" and c.source["name"] == "figure.obj"
+    assert c.version == "3.0.0" and c.source["name"] == "figure.obj"
 
 
 def test_validator_clean(converted):
@@ -56,7 +56,7 @@ def test_schema(converted):
 
     schema = json.loads(
         resources.files("gltf_thumbs")
-        .joinpath("gltf/schema/gltf_thumbs-2.0.0.schema.json")
+        .joinpath("gltf/schema/gltf_thumbs-3.0.0.schema.json")
         .read_text()
     )
     g = read_glb(converted).gltf
@@ -164,7 +164,7 @@ def test_inspect_json(converted):
     result = runner.invoke(app, ["inspect", str(converted), "--json"])
     info = json.loads(result.output)
     assert [lod["cylinders"] for lod in info["lods"]] == [7, 20, 50]  # lod7: 7 parts
-    assert info["version"] == "2.0.0" and info["bytes"] == converted.stat().st_size
+    assert info["version"] == "3.0.0" and info["bytes"] == converted.stat().st_size
 
 
 def test_options_reach_the_file(figure_obj, tmp_path):

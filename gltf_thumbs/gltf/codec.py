@@ -1,20 +1,22 @@
-"""The descriptors' storage encoding in glTF extras (schema version 2.0.0).
+"""The descriptors' storage encoding in glTF extras (schema version 3.0.0).
 
 Public: ``encode_parts``, ``decode_parts``, ``encode_thumbnail``,
 ``decode_thumbnail``, ``roundtrip`` and ``Blob`` (the binary builder).
 The fields are documented in docs/descriptor.md and checked by
-gltf_thumbs/gltf/schema/gltf_thumbs-2.0.0.schema.json.
+gltf_thumbs/gltf/schema/gltf_thumbs-3.0.0.schema.json.
 
 Small values (source, bounds, seed, settings) are JSON; the tables that grow
 with the model are binary in bufferViews. The parts descriptor is one
-deflate-compressed table block: per part a float32 frame row (rotation,
-translation, extent, dequantization range, area) and its counts, then every
-slice as four uint8 values quantized per part and column between the frame's
-min and max (delta coded along the part), then a bit per slice for the
-interpolated ones. A LOD's d-cylinders are one uint16 + float32 table. The
-pipeline approximates from the *decoded* descriptor (``roundtrip``), so
-``regenerate`` sees exactly the numbers ``convert`` used and reproduces its
-LODs byte for byte. Measurements and the 1.x layout: docs/decisions/gltf.md.
+deflate-compressed table block: per part an int16 frame row (three quaternion
+components, translation, extent and the slice columns' range in steps of the
+bounds' diagonal), area and counts, then every slice as four uint8 values
+quantized per part and column between their min and max (delta coded along
+the part), then a bit per slice for the interpolated ones. A LOD's d-cylinders
+are one deflated table (uint8 or uint16 columns, float16 errors). The
+pipeline approximates from the *decoded* descriptor (``roundtrip``), and
+decoding then encoding again gives the same bytes, so ``regenerate`` sees
+exactly the numbers ``convert`` used and reproduces its LODs byte for byte.
+Measurements and the older layouts: docs/decisions/gltf.md.
 """
 
 from __future__ import annotations
@@ -28,14 +30,15 @@ from ..types import DCylinder, Part, PartsDescriptor, Thumbnail
 from .container import BufferBuilder as Blob
 
 SLICE_COLUMNS = ["cy", "cz", "rw", "rh"]
+# per part, int16: rotation (the smallest three of its quaternion), translation
+# (from the bounds' centre), x0, x1 = x0 + slices * dx, the slice columns' min
+# and max, all lengths in steps of 2 x the bounds' diagonal / FRAME_STEPS
 FRAME_COLUMNS = (
-    [f"r{i}{j}" for i in range(3) for j in range(3)]  # rotation, row-major
-    + ["tx", "ty", "tz", "x0", "dx"]
+    ["q0", "q1", "q2", "tx", "ty", "tz", "x0", "x1"]
     + [f"min_{c}" for c in SLICE_COLUMNS]
     + [f"max_{c}" for c in SLICE_COLUMNS]
-    + ["area"]
 )
-COUNT_COLUMNS = ["slices", "samples"]
+FRAME_STEPS = 32767
 CYLINDER_COLUMNS = ["part", "first", "last"]
 
 
@@ -45,36 +48,104 @@ def _short(values) -> np.ndarray:
     return np.vectorize(lambda v: float(f"{v:.7g}"), otypes=[np.float64])(arr) if arr.size else arr
 
 
+def _frame_unit(bounds) -> tuple[np.ndarray, float]:
+    """(centre, length unit) of the int16 frames, from the stored (short) bounds."""
+    b = _short(bounds).reshape(2, 3)
+    diag = float(np.linalg.norm(b[1] - b[0]))
+    return (b[0] + b[1]) / 2, 2 * (diag if diag > 0 else 1.0) / FRAME_STEPS
+
+
+def _quaternion(m: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of the rotation matrix ``m`` (Shepperd's method)."""
+    tr = np.trace(m)
+    i = int(np.argmax([m[0, 0], m[1, 1], m[2, 2], tr]))
+    if i == 3:
+        w = np.sqrt(1 + tr) / 2
+        q = [(m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w),
+             (m[1, 0] - m[0, 1]) / (4 * w), w]  # fmt: skip
+    else:
+        j, k = (i + 1) % 3, (i + 2) % 3
+        v = np.sqrt(max(1 + m[i, i] - m[j, j] - m[k, k], 1e-300)) / 2
+        q = [0.0, 0.0, 0.0, (m[k, j] - m[j, k]) / (4 * v)]
+        q[i], q[j], q[k] = v, (m[j, i] + m[i, j]) / (4 * v), (m[k, i] + m[i, k]) / (4 * v)
+    q = np.asarray(q)
+    return q / np.linalg.norm(q)
+
+
+def _rotation_of(q: np.ndarray) -> np.ndarray:
+    """The rotation matrix of the unit quaternion (x, y, z, w)."""
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])  # fmt: skip
+
+
+def _encode_rotation(m: np.ndarray) -> tuple[int, np.ndarray]:
+    """(index of the largest component, the other three as int16 steps) of ``m``'s quaternion.
+
+    The largest is left out (it is at least 1/2, so recomputing it from the
+    others is well conditioned) and made positive; decoding and encoding again
+    gives the same numbers (the stored three come back within 1e-11 of a step).
+    """
+    q = _quaternion(m)
+    i = int(np.argmax(np.abs(q)))
+    q = q if q[i] >= 0 else -q
+    return i, np.round(np.delete(q, i) * FRAME_STEPS).astype(np.int64)
+
+
+def _decode_rotation(i: int, three: np.ndarray) -> np.ndarray:
+    rest = np.asarray(three, np.float64) / FRAME_STEPS
+    q = np.insert(rest, i, np.sqrt(max(0.0, 1 - float(rest @ rest))))
+    return _rotation_of(q / np.linalg.norm(q))
+
+
 SLICE_STEPS = 255  # uint8 slices: value = min + q / 255 * (max - min)
+
+
+def _encode_part(part: Part, centre: np.ndarray, unit: float):
+    """(int16 frame row, rotation's left-out axis, (k, 4) uint8 slices) of ``part``.
+
+    The slices are quantized between their own min and max (so q = 0 and 255
+    occur and decoding then encoding again gives the same row); a column whose
+    stored min and max are one step is all q = 0.
+    """
+    axis, three = _encode_rotation(part.rotation)
+    values = np.concatenate([part.centers, part.radii], axis=1)  # (k, 4)
+    vmin, vmax = values.min(axis=0), values.max(axis=0)
+    lo, hi = np.round(vmin / unit), np.round(vmax / unit)
+    span = np.where((hi > lo) & (vmax > vmin), vmax - vmin, np.inf)
+    q = np.clip(np.round((values - vmin) / span * SLICE_STEPS), 0, SLICE_STEPS).astype(np.uint8)
+    x = np.round(np.array([part.x0, part.x0 + part.n_slices * part.dx]) / unit)
+    t = np.round((np.asarray(part.translation) - centre) / unit)
+    row = np.concatenate([three, t, x, lo, hi])
+    return np.clip(row, -FRAME_STEPS, FRAME_STEPS).astype(np.int64), axis, q
 
 
 def encode_parts(
     descriptor: PartsDescriptor, blob: Blob, source: dict, settings: dict | None = None
 ) -> dict:
     """The parts descriptor as a JSON object; its tables go into ``blob`` (one bufferView)."""
-    frames, counts, slices, filled = [], [], [], []
+    centre, unit = _frame_unit(descriptor.bounds)
+    frames, axes, slices = [], [], []
     for part in descriptor.parts:
-        values = np.concatenate([part.centers, part.radii], axis=1)  # (k, 4)
-        lo = values.min(axis=0).astype(np.float32).astype(np.float64)
-        hi = values.max(axis=0).astype(np.float32).astype(np.float64)
-        span = np.where(hi > lo, hi - lo, 1.0)
-        q = np.clip(np.round((values - lo) / span * SLICE_STEPS), 0, SLICE_STEPS).astype(np.uint8)
+        row, axis, q = _encode_part(part, centre, unit)
+        frames.append(row)
+        axes.append(axis)
         slices.append(np.diff(q, axis=0, prepend=np.zeros((1, 4), np.uint8)))  # mod 256
-        frames.append(
-            np.concatenate(
-                [part.rotation.ravel(), part.translation, [part.x0, part.dx], lo, hi, [part.area]]
-            )
-        )
-        counts.append((part.n_slices, part.n_samples))
-        filled.append(np.asarray(part.filled, bool))
-    counts = np.asarray(counts, np.int64)
+    parts = descriptor.parts
     raw = b"".join([
-        np.asarray(frames, "<f4").tobytes(),
-        counts[:, 1].astype("<u4").tobytes(),
-        counts[:, 0].astype("<u2").tobytes(),
+        np.asarray(frames, "<i2").tobytes(),
+        np.asarray(axes, np.uint8).tobytes(),
+        np.array([p.area for p in parts], "<f4").tobytes(),
+        np.array([p.n_samples for p in parts], "<u4").tobytes(),
+        np.array([p.n_slices for p in parts], "<u2").tobytes(),
         np.concatenate(slices).tobytes(),
-        np.packbits(np.concatenate(filled), bitorder="little").tobytes(),
+        np.packbits(np.concatenate([np.asarray(p.filled, bool) for p in parts]),
+                    bitorder="little").tobytes(),
     ])  # fmt: skip
+    counts = np.array([[p.n_slices] for p in parts], np.int64)
     view = blob.add(np.frombuffer(zlib.compress(raw, 9), np.uint8))
     extra = {"settings": settings} if settings else {}
     if any(part.exponents is not None for part in descriptor.parts):
@@ -138,35 +209,37 @@ def decode_parts(obj: dict, view_bytes) -> PartsDescriptor:
         raw = zlib.decompress(view_bytes(obj["tables"]["bufferView"]))
     except zlib.error as exc:
         raise ValueError(f"the parts tables do not inflate: {exc}") from None
-    sizes = [n * len(FRAME_COLUMNS) * 4, n * 4, n * 2, rows * 4, (rows + 7) // 8]
+    sizes = [n * len(FRAME_COLUMNS) * 2, n, n * 4, n * 4, n * 2, rows * 4, (rows + 7) // 8]
     if len(raw) != sum(sizes):
         raise ValueError(f"the parts tables hold {len(raw)} bytes, not {sum(sizes)}")
-    ends = np.cumsum(sizes)
-    frames = np.frombuffer(raw[: ends[0]], "<f4").reshape(n, -1).astype(np.float64)
-    samples = np.frombuffer(raw[ends[0] : ends[1]], "<u4")
-    n_slices = np.frombuffer(raw[ends[1] : ends[2]], "<u2").astype(np.int64)
-    deltas = np.frombuffer(raw[ends[2] : ends[3]], np.uint8).reshape(rows, 4)
-    bits = np.frombuffer(raw[ends[3] :], np.uint8)
-    filled = np.unpackbits(bits, count=rows, bitorder="little").astype(bool)
+    blocks = np.split(np.frombuffer(raw, np.uint8), np.cumsum(sizes)[:-1])
+    frames = blocks[0].view("<i2").reshape(n, -1).astype(np.float64)
+    axes, area = blocks[1], blocks[2].view("<f4")
+    samples, n_slices = blocks[3].view("<u4"), blocks[4].view("<u2").astype(np.int64)
+    deltas = blocks[5].reshape(rows, 4)
+    filled = np.unpackbits(blocks[6], count=rows, bitorder="little").astype(bool)
     if n_slices.sum() != rows:
         raise ValueError(f"parts hold {n_slices.sum()} slices, the slices table {rows}")
+    if (axes > 3).any():
+        raise ValueError("a part's rotation names an axis past 3")
     exponents = _exponents_of(obj, view_bytes, rows)
+    centre, unit = _frame_unit(obj["bounds"])
     parts, first = [], 0
-    for f, k, m in zip(frames, n_slices, samples):
-        lo, hi = f[14:18], f[18:22]
+    for i, (f, k) in enumerate(zip(frames, n_slices)):
+        lo, hi = f[8:12] * unit, f[12:16] * unit
         q = np.cumsum(deltas[first : first + k], axis=0, dtype=np.uint8).astype(np.float64)
-        values = lo + q / SLICE_STEPS * np.where(hi > lo, hi - lo, 0.0)
+        values = lo + q / SLICE_STEPS * (hi - lo)
         parts.append(
             Part(
-                rotation=f[:9].reshape(3, 3).copy(),
-                translation=f[9:12].copy(),
-                x0=float(f[12]),
-                dx=float(f[13]),
+                rotation=_decode_rotation(int(axes[i]), f[:3]),
+                translation=centre + f[3:6] * unit,
+                x0=float(f[6] * unit),
+                dx=float((f[7] - f[6]) * unit / max(int(k), 1)),
                 centers=values[:, :2].copy(),
                 radii=values[:, 2:].copy(),
                 filled=filled[first : first + k].copy(),
-                area=float(f[22]),
-                n_samples=int(m),
+                area=float(area[i]),
+                n_samples=int(samples[i]),
                 exponents=_part_exponents(exponents, first, int(k)),
             )
         )
@@ -187,11 +260,15 @@ def decode_parts(obj: dict, view_bytes) -> PartsDescriptor:
 def encode_thumbnail(thumb: Thumbnail, blob: Blob) -> dict:
     """A LOD's thumbnail descriptor as a JSON object; its d-cylinders go into ``blob``.
 
-    The table: uint16 (part, first, last) per d-cylinder, then a float32 error each.
+    The table, deflated: the columns part, first, last one after another
+    (uint8 when every value is below 256, else uint16), then a float16 error each.
     """
-    table = np.array([[c.part, c.first, c.last] for c in thumb.cylinders], "<u2").reshape(-1, 3)
-    errors = np.array([c.error for c in thumb.cylinders], "<f4")
-    view = blob.add(np.frombuffer(table.tobytes() + errors.tobytes(), np.uint8))
+    table = np.array([[c.part, c.first, c.last] for c in thumb.cylinders]).reshape(-1, 3)
+    width = "u1" if table.max(initial=0) < 256 else "<u2"
+    errors = np.array([c.error for c in thumb.cylinders], "<f2")
+    raw = table.T.astype(width).tobytes() + errors.tobytes()
+    view = blob.add(np.frombuffer(zlib.compress(raw, 9), np.uint8))
+    dropped = {"partsDropped": list(thumb.parts_dropped)} if thumb.parts_dropped else {}
     return {
         "version": DESCRIPTOR_VERSION,
         "kind": "thumbnail",
@@ -199,18 +276,23 @@ def encode_thumbnail(thumb: Thumbnail, blob: Blob) -> dict:
         "count": len(thumb.cylinders),
         "error": float(_short(thumb.error)),
         "partsKept": list(thumb.parts_kept),
-        "partsDropped": list(thumb.parts_dropped),
-        "cylinders": {"bufferView": view},
+        **dropped,
+        "cylinders": {"bufferView": view, "encoding": "deflate"},
     }
 
 
 def decode_thumbnail(obj: dict, view_bytes) -> Thumbnail:
     n = int(obj["count"])
-    raw = view_bytes(obj["cylinders"]["bufferView"])
-    if len(raw) != 10 * n:
-        raise ValueError(f"the d-cylinder table holds {len(raw)} bytes, not {10 * n}")
-    table = np.frombuffer(raw[: 6 * n], "<u2").reshape(n, 3)
-    errors = np.frombuffer(raw[6 * n :], "<f4")
+    try:
+        raw = zlib.decompress(view_bytes(obj["cylinders"]["bufferView"]))
+    except zlib.error as exc:
+        raise ValueError(f"the d-cylinder table does not inflate: {exc}") from None
+    if len(raw) not in (5 * n, 8 * n):
+        raise ValueError(f"the d-cylinder table holds {len(raw)} bytes, not {5 * n} or {8 * n}")
+    width = "u1" if len(raw) == 5 * n else "<u2"
+    size = 3 * n * np.dtype(width).itemsize
+    table = np.frombuffer(raw[:size], width).reshape(3, n).T
+    errors = np.frombuffer(raw[size:], "<f2").astype(np.float64)
     cylinders = tuple(
         DCylinder(int(p), int(f), int(la), float(e)) for (p, f, la), e in zip(table, errors)
     )

@@ -64,9 +64,10 @@ def fit_instances(
 ) -> Instances:
     """One fitted frustum per d-cylinder of ``thumbnail`` (see the module header).
 
-    A LOD of n d-cylinders uses at most ceil(n / ``per_class``) taper classes
-    (each class costs a node, its accessors and a unit mesh): the subset,
-    grown greedily, with the least total residual.
+    A LOD of n d-cylinders uses at most ceil(n / ``per_class``) and at most
+    ``max_classes`` taper classes (each class costs a node, its accessors and a
+    unit mesh): the subset, grown greedily then improved by swaps, with the
+    least total residual.
     """
     tapers = np.asarray(options.tapers, np.float64)
     grow = np.sqrt((2 * np.pi / nseg) / np.sin(2 * np.pi / nseg)) if options.area_rings else 1.0
@@ -88,7 +89,8 @@ def fit_instances(
         geo.append((part, xa, xb, slope, icpt))
         boxes.append(box)
     classes = _choose_classes(np.array([[f[0] for f in fc] for fc in fits]).reshape(len(fits), -1),
-                              -(-len(fits) // max(options.per_class, 1)))  # fmt: skip
+                              min(-(-len(fits) // max(options.per_class, 1)),
+                                  options.max_classes))  # fmt: skip
     rows = []
     for c, fc, (part, xa, xb, slope, icpt), box in zip(thumbnail.cylinders, fits, geo, boxes):
         k = min(classes, key=lambda j: fc[j][0])
@@ -158,6 +160,17 @@ def _choose_classes(residual: np.ndarray, most: int) -> list[int]:
         cost = [residual[:, chosen + [k]].min(axis=1).sum() if k not in chosen else np.inf
                 for k in range(residual.shape[1])]  # fmt: skip
         chosen.append(int(np.argmin(cost)))
+    # then swap one column at a time while that lowers the sum (a fine family)
+    best = residual[:, chosen].min(axis=1).sum()
+    improved = len(chosen) > 1
+    while improved:
+        improved = False
+        for i in range(len(chosen)):
+            for k in set(range(residual.shape[1])) - set(chosen):
+                trial = chosen[:i] + [k] + chosen[i + 1 :]
+                cost = residual[:, trial].min(axis=1).sum()
+                if cost < best - 1e-15:
+                    chosen, best, improved = trial, cost, True
     return sorted(chosen)
 
 
@@ -248,7 +261,7 @@ def instanced_glb_bytes(
         "scenes": [],
         "nodes": [],
         "meshes": [],
-        "materials": [{"pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 0.7}}],
+        "materials": [{"pbrMetallicRoughness": {"metallicFactor": 0, "roughnessFactor": 0.7}}],
         "accessors": [],
         "bufferViews": blob.views,
         "buffers": [],
@@ -260,6 +273,9 @@ def instanced_glb_bytes(
     gltf["scene"] = len(gltf["scenes"]) - 1  # the finest LOD
     data = blob.padded()
     gltf["buffers"].append({"byteLength": len(data)})
+    for obj in gltf["accessors"] + gltf["bufferViews"]:  # the default, not written
+        if obj.get("byteOffset") == 0:
+            del obj["byteOffset"]
     return pack_glb(gltf, data)
 
 
@@ -268,12 +284,14 @@ def _scenes(gltf: dict, blob: Blob, thumbs, lods: list[Instances], options, stor
     """The unit frustums, one scene per LOD with a node per taper class, the instance data."""
     used = sorted({int(k) for lod in lods for k in lod.taper_class})
     n_tapers = len(options.tapers)
-    mesh_of = _unit_meshes(gltf, blob, [(options.tapers[k % n_tapers], k >= n_tapers) for k in used],
-                           options.nseg)  # fmt: skip
-    mesh_of = dict(zip(used, mesh_of))
-    chunks: list[bytes] = []  # the instance bufferView, filled below
+    chunks: list[bytes] = []  # the strips' and instances' bufferView, filled below
     view = len(blob.views)
-    blob.views.append({"buffer": 0, "byteOffset": 0, "byteLength": 0})
+    # the strips make it an index bufferView (the validator hints at its target)
+    blob.views.append({"buffer": 0, "byteOffset": 0, "byteLength": 0,
+                       "target": ELEMENT_ARRAY_BUFFER})  # fmt: skip
+    mesh_of = _unit_meshes(gltf, blob, [(options.tapers[k % n_tapers], k >= n_tapers) for k in used],
+                           options.nseg, chunks, view)  # fmt: skip
+    mesh_of = dict(zip(used, mesh_of))
     for t, lod in zip(thumbs, lods):
         roots = []  # one node per taper class, straight in the scene
         for k in used:
@@ -297,8 +315,10 @@ def _scenes(gltf: dict, blob: Blob, thumbs, lods: list[Instances], options, stor
     blob.data.extend(raw)
 
 
-def _unit_meshes(gltf: dict, blob: Blob, classes: list[tuple[float, bool]], nseg: int) -> list[int]:
-    """One mesh per (taper, box) class: the unit frustums share one quantized vertex accessor pair."""
+def _unit_meshes(gltf: dict, blob: Blob, classes: list[tuple[float, bool]], nseg: int,
+                 chunks: list, view: int) -> list[int]:  # fmt: skip
+    """One mesh per (taper, box) class: the unit frustums share one quantized vertex accessor
+    pair; their strips open bufferView ``view`` (``chunks``, the instances follow)."""
     rows, strips = [], []
     for i, (taper, box) in enumerate(classes):
         pos, nrm, strip = unit_frustum(taper, nseg, box)
@@ -316,10 +336,10 @@ def _unit_meshes(gltf: dict, blob: Blob, classes: list[tuple[float, bool]], nseg
                 "count": len(rows), "type": "VEC3", "min": q.min(0).tolist(), "max": q.max(0).tolist()})  # fmt: skip
     acc.append({"bufferView": vertex_view, "byteOffset": 4, "componentType": BYTE,
                 "normalized": True, "count": len(rows), "type": "VEC3"})  # fmt: skip
-    index_view = blob.add(np.concatenate(strips).astype(np.uint8), ELEMENT_ARRAY_BUFFER)
+    chunks.append(np.concatenate(strips).astype(np.uint8).tobytes())
     meshes, offset = [], 0
     for strip in strips:
-        acc.append({"bufferView": index_view, "byteOffset": offset, "componentType": UBYTE,
+        acc.append({"bufferView": view, "byteOffset": offset, "componentType": UBYTE,
                     "count": len(strip), "type": "SCALAR"})  # fmt: skip
         offset += len(strip)
         prim = {"attributes": {"POSITION": 0, "NORMAL": 1}, "indices": len(acc) - 1,
