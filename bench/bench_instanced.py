@@ -44,6 +44,9 @@ VARIANTS = {
     ),  # fmt: skip
     "1 class a LOD": dataclasses.replace(D, per_class=10**6),
     "at most 3 classes": dataclasses.replace(D, max_classes=3),
+    "no gain rule": dataclasses.replace(D, class_gain=0.0),
+    "up to 4 gain 0.3": dataclasses.replace(D, max_classes=4),
+    "up to 4 gain 0.5": dataclasses.replace(D, max_classes=4, class_gain=0.5),
     "no taper": dataclasses.replace(D, tapers=(1.0,)),
     "17 tapers 4 classes": dataclasses.replace(D, tapers=GRID, max_classes=4),
     "short rotations": dataclasses.replace(D, rotation_bits=16),

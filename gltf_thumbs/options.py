@@ -198,6 +198,9 @@ class InstancedOptions:
     # and at most max_classes (each costs ~0.6 KB of JSON a LOD)
     per_class: int = 10
     max_classes: int = 2
+    # a class past the first only where it lowers the LOD's total residual by
+    # at least this share (0: always up to the limits above)
+    class_gain: float = 0.3
     nseg: int = 12  # segments around every unit frustum
     # normalized byte quaternions (16 = short: IoU within 0.001, 4 bytes more each)
     rotation_bits: int = 8

@@ -90,7 +90,7 @@ def fit_instances(
         boxes.append(box)
     classes = _choose_classes(np.array([[f[0] for f in fc] for fc in fits]).reshape(len(fits), -1),
                               min(-(-len(fits) // max(options.per_class, 1)),
-                                  options.max_classes))  # fmt: skip
+                                  options.max_classes), options.class_gain)  # fmt: skip
     rows = []
     for c, fc, (part, xa, xb, slope, icpt), box in zip(thumbnail.cylinders, fits, geo, boxes):
         k = min(classes, key=lambda j: fc[j][0])
@@ -152,14 +152,19 @@ def _fit_profiles(u: np.ndarray, radii: np.ndarray, tapers: np.ndarray) -> list:
     return out
 
 
-def _choose_classes(residual: np.ndarray, most: int) -> list[int]:
+def _choose_classes(residual: np.ndarray, most: int, gain: float = 0.0) -> list[int]:
     """Up to ``most`` columns of ``residual`` (cylinders x classes), grown greedily
-    by the least sum over cylinders of their best chosen column."""
+    by the least sum over cylinders of their best chosen column; a column after
+    the first only where it lowers that sum by at least ``gain`` of it."""
     chosen: list[int] = []
+    now = np.inf
     for _ in range(min(most, residual.shape[1])):
         cost = [residual[:, chosen + [k]].min(axis=1).sum() if k not in chosen else np.inf
                 for k in range(residual.shape[1])]  # fmt: skip
+        if chosen and min(cost) > (1 - gain) * now:
+            break
         chosen.append(int(np.argmin(cost)))
+        now = min(cost)
     # then swap one column at a time while that lowers the sum (a fine family)
     best = residual[:, chosen].min(axis=1).sum()
     improved = len(chosen) > 1
