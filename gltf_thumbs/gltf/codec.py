@@ -12,7 +12,7 @@ components, translation, extent and the slice columns' range in steps of the
 bounds' diagonal), area and counts, then every slice as four uint8 values
 quantized per part and column between their min and max (delta coded along
 the part), then a bit per slice for the interpolated ones. A LOD's d-cylinders
-are one deflated table (uint8 or uint16 columns, float16 errors). The
+are one deflated table (uint8 or uint16 columns, float32 errors). The
 pipeline approximates from the *decoded* descriptor (``roundtrip``), and
 decoding then encoding again gives the same bytes, so ``regenerate`` sees
 exactly the numbers ``convert`` used and reproduces its LODs byte for byte.
@@ -261,11 +261,12 @@ def encode_thumbnail(thumb: Thumbnail, blob: Blob) -> dict:
     """A LOD's thumbnail descriptor as a JSON object; its d-cylinders go into ``blob``.
 
     The table, deflated: the columns part, first, last one after another
-    (uint8 when every value is below 256, else uint16), then a float16 error each.
+    (uint8 when every value is below 256, else uint16), then a float32 error each
+    (in the source's units: float16 would overflow for a model in millimetres).
     """
     table = np.array([[c.part, c.first, c.last] for c in thumb.cylinders]).reshape(-1, 3)
     width = "u1" if table.max(initial=0) < 256 else "<u2"
-    errors = np.array([c.error for c in thumb.cylinders], "<f2")
+    errors = np.array([c.error for c in thumb.cylinders], "<f4")
     raw = table.T.astype(width).tobytes() + errors.tobytes()
     view = blob.add(np.frombuffer(zlib.compress(raw, 9), np.uint8))
     dropped = {"partsDropped": list(thumb.parts_dropped)} if thumb.parts_dropped else {}
@@ -287,12 +288,12 @@ def decode_thumbnail(obj: dict, view_bytes) -> Thumbnail:
         raw = zlib.decompress(view_bytes(obj["cylinders"]["bufferView"]))
     except zlib.error as exc:
         raise ValueError(f"the d-cylinder table does not inflate: {exc}") from None
-    if len(raw) not in (5 * n, 8 * n):
-        raise ValueError(f"the d-cylinder table holds {len(raw)} bytes, not {5 * n} or {8 * n}")
-    width = "u1" if len(raw) == 5 * n else "<u2"
+    if len(raw) not in (7 * n, 10 * n):
+        raise ValueError(f"the d-cylinder table holds {len(raw)} bytes, not {7 * n} or {10 * n}")
+    width = "u1" if len(raw) == 7 * n else "<u2"
     size = 3 * n * np.dtype(width).itemsize
     table = np.frombuffer(raw[:size], width).reshape(3, n).T
-    errors = np.frombuffer(raw[size:], "<f2").astype(np.float64)
+    errors = np.frombuffer(raw[size:], "<f4").astype(np.float64)
     cylinders = tuple(
         DCylinder(int(p), int(f), int(la), float(e)) for (p, f, la), e in zip(table, errors)
     )
