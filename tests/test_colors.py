@@ -24,14 +24,13 @@ TEAL = np.array([20, 150, 140]) / 255.0
 
 
 def shown_srgb(glb) -> dict[int, np.ndarray]:
-    """part -> the sRGB colour its material shows (the part nodes name their part)."""
-    gltf = read_glb(glb, require_descriptor=False).gltf
+    """part -> the sRGB colour it shows in the finest LOD, as the renderer reads it (the
+    primitives' extras name their parts)."""
+    from gltf_thumbs.renderer import load_model
+
     out = {}
-    for node in gltf["nodes"]:
-        if "/part" in node.get("name", "") and "mesh" in node:
-            prim = gltf["meshes"][node["mesh"]]["primitives"][0]
-            factor = gltf["materials"][prim["material"]]["pbrMetallicRoughness"]["baseColorFactor"]
-            out[int(node["name"].rsplit("/part", 1)[1])] = linear_to_srgb(factor[:3])
+    for part in load_model(glb).lod().parts:
+        out[int(part.name.rsplit("/part", 1)[1])] = linear_to_srgb(part.color[:3])
     return out
 
 

@@ -132,7 +132,9 @@ def _move_node(glb: Path, out: Path, node_name: str, offset) -> None:
     jlen = struct.unpack_from("<I", data, 12)[0]
     doc = json.loads(data[20 : 20 + jlen])
     nodes = doc["nodes"]
-    index = next(i for i, n in enumerate(nodes) if n.get("name") == node_name)
+    index = next((i for i, n in enumerate(nodes) if n.get("name") == node_name), None)
+    if index is None:  # a part of a joined strip (gltf/layout.py): give it a node of its own
+        index = _part_node(doc, node_name)
     parent, i = np.eye(4), index
     while (
         up := next((j for j, n in enumerate(nodes) if i in n.get("children", [])), None)
@@ -149,6 +151,42 @@ def _move_node(glb: Path, out: Path, node_name: str, offset) -> None:
     rest = data[20 + jlen :]
     out.write_bytes(struct.pack("<III", 0x46546C67, 2, 12 + 8 + len(js) + len(rest))
                     + struct.pack("<II", len(js), 0x4E4F534A) + js + rest)  # fmt: skip
+
+
+def _part_node(doc: dict, name: str) -> int:
+    """Take part ``lod<N>/part<NN>`` out of its primitive (its ``extras.parts`` range,
+    which is all the renderer draws) into a new node beside its mesh's node, drawing
+    the same strip range; returns the new node."""
+    lod, part = name.rsplit("/part", 1)
+    nodes = doc["nodes"]
+    root = next(i for i, n in enumerate(nodes) if n.get("name") == lod)
+    holders = [root] if "mesh" in nodes[root] else nodes[root]["children"]
+    for h in holders:
+        mesh = doc["meshes"][nodes[h]["mesh"]]
+        for prim in mesh["primitives"]:
+            found = [r for r in prim["extras"]["parts"] if r[0] == int(part)]
+            if found:
+                break
+        if found:
+            break
+    _, first, count = found[0]
+    prim["extras"]["parts"].remove(found[0])
+    if not prim["extras"]["parts"]:  # nothing left of it
+        mesh["primitives"].remove(prim)
+    acc = dict(doc["accessors"][prim["indices"]])
+    size = {5121: 1, 5123: 2, 5125: 4}[acc["componentType"]]
+    acc.update(byteOffset=acc.get("byteOffset", 0) + first * size, count=count)
+    doc["accessors"].append(acc)
+    doc["meshes"].append({"primitives": [{**prim, "indices": len(doc["accessors"]) - 1,
+                                          "extras": {}}]})  # fmt: skip
+    holder = {k: v for k, v in nodes[h].items() if k in ("translation", "scale")}
+    nodes.append({"name": name, "mesh": len(doc["meshes"]) - 1, **holder})
+    if h == root:  # the LOD node held the mesh: the part's node hangs from the scene
+        scene = next(sc for sc in doc["scenes"] if root in sc["nodes"])
+        scene["nodes"].append(len(nodes) - 1)
+    else:
+        nodes[root]["children"].append(len(nodes) - 1)
+    return len(nodes) - 1
 
 
 def _solid(sheets: dict[str, np.ndarray], ref: dict[str, np.ndarray]) -> dict[str, int]:

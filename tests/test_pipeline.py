@@ -31,12 +31,17 @@ def test_layout(converted):
     names = [s["name"] for s in g["scenes"]]
     assert names == ["lod7", "lod20", "lod50"]
     assert g["scenes"][g["scene"]]["name"] == "lod50"  # the finest is the default
+    kept = {t.name: list(t.parts_kept) for t in c.thumbnails}
     for scene in g["scenes"]:
         root = g["nodes"][scene["nodes"][0]]
         assert root["name"] == scene["name"]
-        kids = [g["nodes"][k]["name"] for k in root["children"]]
-        assert kids[0] == f"{scene['name']}/part00"
-        assert all(k.startswith(scene["name"] + "/part") for k in kids)
+        # one mesh per box of parts (the LOD node's own, or one per child node)
+        holders = [root] if "mesh" in root else [g["nodes"][k] for k in root["children"]]
+        assert holders and all("mesh" in n for n in holders)
+        # each part of the LOD is one range of one primitive's strip, named in its extras
+        ranges = [r for n in holders for prim in g["meshes"][n["mesh"]]["primitives"]
+                  for r in prim["extras"]["parts"]]  # fmt: skip
+        assert sorted(r[0] for r in ranges) == kept[scene["name"]]
     budgets = {t.budget: len(t.cylinders) for t in c.thumbnails}
     assert budgets == {7: 7, 20: 20, 50: 50}  # lod7: one d-cylinder for each of 7 parts
     assert c.version == "3.0.0" and c.source["name"] == "figure.obj"
@@ -79,20 +84,23 @@ def test_trimesh_reads_every_lod_in_source_frame(converted, figure_obj):
     mesh = scene.to_mesh() if hasattr(scene, "to_mesh") else scene.dump(concatenate=True)
     diag = np.linalg.norm(src.bounds[1] - src.bounds[0])
     assert np.abs(mesh.bounds - src.bounds).max() < 0.06 * diag
-    # each part tube is closed with outward faces
+    # each part tube (its range of a joined strip) is closed with outward faces
     c = read_glb(converted)
     g = c.gltf
     for m in g["meshes"]:
-        prim = m["primitives"][0]
-        assert prim["mode"] == 5
-        pos = c.accessor(prim["attributes"]["POSITION"])
-        tri = strip_to_triangles(c.accessor(prim["indices"]))
-        tube = trimesh.Trimesh(pos, tri, process=False)
-        tube.merge_vertices()
-        assert tube.is_watertight and tube.is_winding_consistent and tube.volume > 0, m["name"]
-        nrm = c.accessor(prim["attributes"]["NORMAL"])
-        # int8 normalized normals (KHR_mesh_quantization): unit length to 1/127
-        np.testing.assert_allclose(np.linalg.norm(nrm, axis=1), 1, atol=1e-2)
+        for prim in m["primitives"]:
+            assert prim["mode"] == 5
+            pos = c.accessor(prim["attributes"]["POSITION"])
+            strip = c.accessor(prim["indices"])
+            for part, first, count in prim["extras"]["parts"]:
+                assert first % 2 == 0  # a piece starts at an even position: its winding
+                tri = strip_to_triangles(strip[first : first + count])
+                tube = trimesh.Trimesh(pos, tri, process=False)
+                tube.merge_vertices()
+                assert tube.is_watertight and tube.is_winding_consistent and tube.volume > 0, part
+            nrm = c.accessor(prim["attributes"]["NORMAL"])
+            # int8 normalized normals (KHR_mesh_quantization): unit length to 1/127
+            np.testing.assert_allclose(np.linalg.norm(nrm, axis=1), 1, atol=1e-2)
 
 
 def test_regenerate_reproduces_convert(converted, tmp_path):
@@ -175,7 +183,9 @@ def test_options_reach_the_file(figure_obj, tmp_path):
     assert result.exit_code == 0, result.output
     c = read_glb(out)
     # every part's tube draws whole rings of 6 vertices
-    counts = [len(np.unique(c.accessor(m["primitives"][0]["indices"]))) for m in c.gltf["meshes"]]
+    counts = [len(np.unique(c.accessor(prim["indices"])[first : first + n]))
+              for m in c.gltf["meshes"] for prim in m["primitives"]
+              for _, first, n in prim["extras"]["parts"]]  # fmt: skip
     assert counts and all(n % 6 == 0 for n in counts)
     bad = runner.invoke(app, ["convert", str(figure_obj), "-o", str(out), "--weights", "1,x"])
     assert bad.exit_code == 2 and "--weights" in bad.output
@@ -268,19 +278,29 @@ def test_descriptor_1x_is_refused_clearly(converted, tmp_path):
     assert not (tmp_path / "new.glb").exists()
 
 
-def test_parts_are_int8_under_their_own_node(converted):
-    """Each part's nodes dequantize its int8 positions (its box in about 254 steps)."""
+def test_boxes_of_parts_are_int8_under_their_own_node(converted):
+    """Each box of parts (no wider than the widest part) has int8 positions in about
+    254 steps of its box, dequantized by its node's uniform scale."""
     c = read_glb(converted)
     g = c.gltf
-    used: dict[str, list] = {}
+    used: dict[tuple, list] = {}
+    widest = 0.0
     for node in g["nodes"]:
         if "mesh" not in node:
             continue
-        prim = g["meshes"][node["mesh"]]["primitives"][0]
-        assert g["accessors"][prim["attributes"]["POSITION"]]["componentType"] == 5120
-        q = c.accessor(prim["attributes"]["POSITION"])[np.unique(c.accessor(prim["indices"]))]
-        used.setdefault(node["name"].split("/")[1], []).append(q)
         assert len(set(node["scale"])) == 1  # uniform: normals stay undistorted
-    assert len(used) > 1
-    for part, qs in used.items():  # the scale is rounded up to 2 digits: within 10%
-        assert 110 <= np.abs(np.concatenate(qs)).max() <= 127, part
+        for prim in g["meshes"][node["mesh"]]["primitives"]:
+            assert g["accessors"][prim["attributes"]["POSITION"]]["componentType"] == 5120
+            pos = c.accessor(prim["attributes"]["POSITION"]).astype(np.float64)
+            q = pos[np.unique(c.accessor(prim["indices"]))]
+            key = (tuple(node["translation"]), node["scale"][0])
+            used.setdefault(key, []).append(q)
+            world = q * node["scale"][0] + node["translation"]
+            for _, first, n in prim["extras"]["parts"]:
+                v = pos[np.unique(c.accessor(prim["indices"])[first : first + n])]
+                widest = max(widest, float(np.ptp(v, axis=0).max() * node["scale"][0]))
+            assert np.isfinite(world).all()
+    for (_, scale), qs in used.items():  # the scale is rounded up to 3 digits: within 1%
+        q = np.concatenate(qs)
+        assert 120 <= np.abs(q).max() <= 127
+        assert np.ptp(q, axis=0).max() * scale <= widest * 1.02  # no box wider than a part

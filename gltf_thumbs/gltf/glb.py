@@ -4,15 +4,13 @@ Public: ``write_glb(path, descriptor, geometry, source)``, ``glb_bytes(...)``,
 ``read_glb(path) -> GlbContents``, ``write_atomic(path, data)``.
 
 Every LOD is a scene ``lod<budget>`` (increasing budget, the finest is the
-default) whose root node holds one node per part; each part of a LOD is one
-triangle-strip primitive, a mesh shared by the LODs that draw the same
-triangles, with one material per colour. Quantized (the default), a part's
-positions are int8 in its own box, dequantized by its nodes' translation and
-uniform scale (``quantize``). The vertices are one bufferView with an accessor
-pair per vertex group: the parts with many vertices alone, the rest together,
-whichever makes fewer bytes (one-byte indices under 256 vertices). The parts
-descriptor sits in the root extras, each LOD's thumbnail descriptor in its
-scene's extras (``codec``). The JSON is a dict packed by ``container``.
+default) whose node holds the LOD's meshes: its parts as primitives, one per
+material colour, their triangle strips joined, part identity in the
+primitives' ``extras.parts`` (``layout``). Quantized (the default), positions
+are int8 in a few boxes of parts, each dequantized by its node's translation
+and uniform scale (``quantize``). The parts descriptor sits in the root
+extras, each LOD's thumbnail descriptor in its scene's extras (``codec``).
+The JSON is a dict packed by ``container``.
 docs/descriptor.md is the contract; docs/decisions/gltf.md has the layout's
 measurements.
 """
@@ -32,19 +30,8 @@ from ..errors import InputError
 from ..options import DESCRIPTOR_VERSION, EXTRAS_KEY
 from ..types import Geometry, PartGeometry, PartsDescriptor, Thumbnail
 from .codec import Blob, decode_parts, decode_thumbnail, encode_parts, encode_thumbnail
-from .container import (
-    ARRAY_BUFFER,
-    BYTE,
-    COMPONENT_DTYPE,
-    ELEMENT_ARRAY_BUFFER,
-    FLOAT,
-    TYPE_WIDTH,
-    Accessors,
-    pack_glb,
-    unpack_glb,
-)
-from .quantize import dequantization, f32, index_type, position_type, unit_i8, vertex_rows
-from .quantize import quantize as quantize_positions
+from .container import COMPONENT_DTYPE, TYPE_WIDTH, Accessors, pack_glb, unpack_glb
+from .layout import baked_geometry
 
 __all__ = ["COMPONENT_DTYPE", "TYPE_WIDTH", "pack_glb", "glb_bytes", "read_glb", "write_glb"]
 
@@ -84,9 +71,9 @@ def glb_bytes(
 
     ``colors``: (n_parts, 3) linear RGB per part (the source's); None: the palette.
 
-    ``quantize``: KHR_mesh_quantization, int8 positions (each part's box in
-    254 steps, dequantized by the translation and uniform scale of the part's
-    nodes) and int8 normalized normals: 8 bytes a vertex instead of 24.
+    ``quantize``: KHR_mesh_quantization, int8 positions (each box of parts in
+    254 steps, dequantized by the translation and uniform scale of its node)
+    and int8 normalized normals: 8 bytes a vertex instead of 24.
 
     ``descriptor`` None leaves the parts descriptor out (the ``--split`` files).
     """
@@ -110,143 +97,19 @@ def glb_bytes(
     # one material per colour: parts past the palette's length share them
     colours = list(dict.fromkeys(part_colour(p, colors) for p in shown))
     gltf["materials"] = [_material(c) for c in colours]
+    material_of = {p: colours.index(part_colour(p, colors)) for p in shown}
     # a file of some LODs only (--split) keeps only the vertices they use
     by_part = {g.part: g for g in geometry.parts}
     by_part = {p: _used_only(by_part[p], [t.budget for t in thumbs]) for p in shown}
-    budget_list = [t.budget for t in thumbs]
-    groups = _vertex_groups([by_part[p] for p in shown], budget_list)
-    vertices = _vertex_accessors(gltf, blob, groups, quantize)
-    _lod_scenes(gltf, blob, thumbs, by_part, vertices, colors)
+    nodes = baked_geometry(gltf, blob, thumbs, by_part, material_of, quantize)
+    for t, node in zip(thumbs, nodes):
+        gltf["scenes"].append(
+            {"name": t.name, "nodes": [node], "extras": {EXTRAS_KEY: encode_thumbnail(t, blob)}}
+        )
     gltf["scene"] = len(gltf["scenes"]) - 1  # the finest LOD
     data = blob.padded()
     gltf["buffers"].append({"byteLength": len(data)})
     return pack_glb(gltf, data)
-
-
-GROUP_JSON = 200  # bytes of JSON a POSITION + NORMAL accessor pair costs, about
-
-
-def _vertex_groups(parts: list[PartGeometry], budgets: list[int]) -> list[list[PartGeometry]]:
-    """``parts`` split into groups that each get one POSITION + NORMAL accessor pair.
-
-    An index into a group of < 256 vertices takes one byte, else two; a group
-    costs ~200 bytes of JSON. The parts with the most vertices get a group of
-    their own one by one, and the split with the fewest estimated bytes wins
-    (often: the big parts alone, every small part together under 256).
-    """
-
-    def width(n: int) -> int:
-        return np.dtype(index_type(n)[1]).itemsize
-
-    count = {g.part: sum(len(g.indices[b]) for b in budgets if b in g.indices) for g in parts}
-    order = sorted(parts, key=lambda g: (-len(g.positions), g.part))
-    best, best_k = None, 0
-    for k in range(len(order) + 1):
-        own, rest = order[:k], order[k:]
-        n_rest = sum(len(g.positions) for g in rest)
-        cost = GROUP_JSON * (k + bool(rest))
-        cost += sum(count[g.part] * width(len(g.positions)) for g in own)
-        cost += sum(count[g.part] for g in rest) * width(n_rest)
-        if best is None or cost < best:
-            best, best_k = cost, k
-    own = sorted(order[:best_k], key=lambda g: g.part)
-    rest = sorted(order[best_k:], key=lambda g: g.part)
-    return ([rest] if rest else []) + [[g] for g in own]
-
-
-def _vertex_accessors(gltf: dict, blob: Blob, groups: list[list[PartGeometry]], quantize: bool):
-    """One interleaved vertex bufferView; a POSITION + NORMAL accessor pair per group.
-
-    Returns part -> (attributes, first vertex in its group, index componentType,
-    index dtype, its nodes' dequantization translation and scale (empty without
-    ``quantize``)).
-    """
-    parts = [g for group in groups for g in group]
-    if not parts:
-        return {}
-    dequant: dict[int, dict] = {}
-    if quantize:
-        q = []
-        for g in parts:
-            center, scale = dequantization(g.positions, 8)
-            dequant[g.part] = {"translation": center, "scale": [scale] * 3}
-            q.append(quantize_positions(g.positions, center, scale, 8))
-        values = np.concatenate(q)
-        rows, stride, normal_offset = vertex_rows(
-            values, unit_i8(np.concatenate([g.normals for g in parts]))
-        )
-        pos_type, nrm_type, nrm_norm = position_type(values), BYTE, {"normalized": True}
-        gltf["extensionsUsed"] = gltf["extensionsRequired"] = ["KHR_mesh_quantization"]
-    else:
-        values = np.concatenate([g.positions for g in parts]).astype(np.float32)
-        normals = np.concatenate([g.normals for g in parts]).astype(np.float32)
-        rows = np.concatenate([values, normals], axis=1).view(np.uint8)
-        stride, normal_offset = 24, 12
-        pos_type, nrm_type, nrm_norm = FLOAT, FLOAT, {}
-    view = blob.add(np.ascontiguousarray(rows), ARRAY_BUFFER)
-    blob.views[view]["byteStride"] = stride
-    out, start = {}, 0
-    for group in groups:
-        n = sum(len(g.positions) for g in group)
-        v = values[start : start + n]
-        lo, hi = v.min(axis=0).tolist(), v.max(axis=0).tolist()
-        if not quantize:
-            lo, hi = [f32(x) for x in lo], [f32(x) for x in hi]
-        offset = {"byteOffset": start * stride} if start else {}
-        attributes = {"POSITION": len(gltf["accessors"]), "NORMAL": len(gltf["accessors"]) + 1}
-        gltf["accessors"].append({"bufferView": view, **offset, "componentType": pos_type,
-                                  "count": n, "type": "VEC3", "min": lo, "max": hi})  # fmt: skip
-        gltf["accessors"].append({"bufferView": view, "byteOffset": start * stride + normal_offset,
-                                  "componentType": nrm_type, **nrm_norm, "count": n, "type": "VEC3"})  # fmt: skip
-        first = 0
-        for g in group:
-            out[g.part] = (attributes, first, *index_type(n), dequant.get(g.part, {}))
-            first += len(g.positions)
-        start += n
-    return out
-
-
-def _lod_scenes(gltf, blob: Blob, thumbs, by_part, vertices: dict, colors=None) -> None:
-    """Append one scene per LOD: root node, one node per part, its strip mesh.
-
-    All index data goes in one bufferView; identical LOD meshes are shared.
-    """
-    accessors = gltf["accessors"]
-    colours = list(dict.fromkeys(part_colour(p, colors) for p in sorted(by_part)))
-    material_of = {p: colours.index(part_colour(p, colors)) for p in by_part}
-    index_chunks: list[bytes] = []
-    index_size = 0
-    pending: list[dict] = []
-    mesh_of: dict[tuple[int, bytes], int] = {}
-    for t in thumbs:
-        root = len(gltf["nodes"])
-        gltf["nodes"].append({"name": t.name, "children": []})
-        for p in t.parts_kept:
-            attributes, first, ctype, dtype, dequant = vertices[p]
-            raw = (by_part[p].indices[t.budget].astype(np.int64) + first).astype(dtype).tobytes()
-            key = (p, raw)
-            if key not in mesh_of:
-                pad = -index_size % np.dtype(dtype).itemsize  # offsets: multiples of the size
-                index_chunks += [b"\x00" * pad, raw]
-                index_size += pad
-                acc = {"bufferView": -1, "byteOffset": index_size, "componentType": ctype,
-                       "count": len(raw) // np.dtype(dtype).itemsize, "type": "SCALAR"}  # fmt: skip
-                index_size += len(raw)
-                accessors.append(acc)
-                pending.append(acc)
-                prim = {"attributes": attributes, "indices": len(accessors) - 1,
-                        "material": material_of[p], "mode": 5}  # fmt: skip
-                gltf["meshes"].append({"primitives": [prim]})
-                mesh_of[key] = len(gltf["meshes"]) - 1
-            gltf["nodes"][root]["children"].append(len(gltf["nodes"]))
-            gltf["nodes"].append({"name": f"{t.name}/part{p:02d}", "mesh": mesh_of[key], **dequant})
-        gltf["scenes"].append(
-            {"name": t.name, "nodes": [root], "extras": {EXTRAS_KEY: encode_thumbnail(t, blob)}}
-        )
-    if index_chunks:
-        view = blob.add(np.frombuffer(b"".join(index_chunks), np.uint8), ELEMENT_ARRAY_BUFFER)
-        for acc in pending:
-            acc["bufferView"] = view
 
 
 def _used_only(g: PartGeometry, budgets: list[int]) -> PartGeometry:

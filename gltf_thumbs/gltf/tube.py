@@ -4,9 +4,10 @@
 ``cuts``; ``fit_rings(part, cuts)`` the ring values of the piecewise-linear
 tube through them fitted to all the part's slices; ``tube_strip(spans,
 n_rings, nseg, caps)`` indexes a closed tube of rings of ``nseg`` vertices as
-one triangle strip (glTF mode 5). The baked geometry (stages/geometry.py) and
-the instanced layout (gltf/instanced.py) both build on them, so the glTF
-writers import nothing from the stages. See docs/decisions/geometry.md.
+one triangle strip (glTF mode 5), its pieces joined by ``join_strips``
+(which the baked layout also uses to join parts). The baked geometry
+(stages/geometry.py) and the instanced layout (gltf/instanced.py) both build
+on them, so the glTF writers import nothing from the stages. See docs/decisions/geometry.md.
 """
 
 from __future__ import annotations
@@ -95,11 +96,19 @@ def tube_strip(
         band[1::2] = i * nseg + wrap
         pieces.append(band)
     pieces.append(last + zig)  # end cap faces +x
+    return join_strips(pieces)[0].astype(np.uint32)
+
+
+def join_strips(pieces: list[np.ndarray]) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """One strip of ``pieces`` joined by degenerate triangles, and each piece's
+    (first, count) in it; every piece starts at an even position (its winding kept)."""
     out: list[int] = []
+    ranges = []
     for piece in pieces:
         if out:
             out += [out[-1], int(piece[0])]
             if len(out) % 2:
                 out.append(int(piece[0]))
-        out += piece.tolist()
-    return np.asarray(out, dtype=np.uint32)
+        ranges.append((len(out), len(piece)))
+        out += np.asarray(piece).tolist()
+    return np.asarray(out, np.int64), ranges

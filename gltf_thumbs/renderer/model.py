@@ -140,6 +140,7 @@ def _load_gltf(path: Path) -> RenderModel:
         parts: list[RenderPart] = []
         for node_index in scene.get("nodes") or []:
             _collect(gltf, reader, node_index, np.eye(4), parts)
+        parts.sort(key=lambda part: _part_order(part.name))
         if parts:
             lods.append(RenderLod(name, None if budget is None else int(budget), tuple(parts)))
     if not lods:
@@ -195,7 +196,11 @@ def _node_matrix(node: dict) -> np.ndarray:
     return m
 
 
-def _collect(gltf: dict, reader: Accessors, index: int, parent: np.ndarray, out: list, depth=0):
+def _collect(
+    gltf: dict, reader: Accessors, index: int, parent: np.ndarray, out: list, depth=0, named=None
+):
+    """Append the parts of node ``index`` and its children; a node without a name
+    takes its parent's (``named``)."""
     if depth > 64:
         raise InputError(reader.path, "node hierarchy deeper than 64 (a cycle?)")
     try:
@@ -214,15 +219,48 @@ def _collect(gltf: dict, reader: Accessors, index: int, parent: np.ndarray, out:
         for k, prim in enumerate(prims):
             if prim.get("mode", 4) not in (4, 5, 6) or "POSITION" not in prim.get("attributes", {}):
                 continue  # lines and points are not drawn
-            name = node.get("name") or mesh.get("name") or f"node{index}"
-            name = name if len(prims) == 1 else f"{name}#{k}"
-            drawn = [_part(gltf, reader, name, prim, w) for w in worlds]
-            out.extend(drawn if inst is None else expand(drawn, inst[1]))
+            name = node.get("name") or named or mesh.get("name") or f"node{index}"
+            for sub, idx in _pieces(reader, prim, name, "" if len(prims) == 1 else f"#{k}"):
+                drawn = [_part(gltf, reader, sub, prim, w, idx) for w in worlds]
+                out.extend(drawn if inst is None else expand(drawn, inst[1]))
     for child in node.get("children") or []:
-        _collect(gltf, reader, child, world, out, depth + 1)
+        _collect(gltf, reader, child, world, out, depth + 1, node.get("name") or named)
 
 
-def _part(gltf: dict, reader: Accessors, name: str, prim: dict, world: np.ndarray) -> RenderPart:
+def _pieces(
+    reader: Accessors, prim: dict, name: str, suffix: str
+) -> list[tuple[str, np.ndarray | None]]:
+    """(name, indices or None: the primitive's own) of each part a primitive draws.
+
+    Our baked files join the strips of several parts in one primitive and list
+    them in ``extras.parts`` as ``[part, first, count]`` (gltf/layout.py): each
+    becomes a part of its own, ``<node name>/partNN``. Other files: the primitive
+    (``<node name><suffix>``, the suffix ``#k`` when the mesh has several).
+    """
+    ranges = (
+        (prim.get("extras") or {}).get("parts") if isinstance(prim.get("extras"), dict) else None
+    )
+    if not ranges or prim.get("indices") is None:
+        return [(name + suffix, None)]
+    idx = reader.read(prim["indices"]).astype(np.uint32).reshape(-1)
+    try:
+        return [(f"{name}/part{int(p):02d}", idx[int(a) : int(a) + int(n)]) for p, a, n in ranges]
+    except (TypeError, ValueError):
+        raise InputError(
+            reader.path, f"{name}: extras.parts is not [[part, first, count], ...]"
+        ) from None
+
+
+def _part_order(name: str) -> tuple[int, str]:
+    """Sort key: the parts of a LOD by part number (``.../partNN``), others as read."""
+    m = re.search(r"/part(\d+)$", name)
+    return (int(m.group(1)), name) if m else (-1, "")
+
+
+def _part(
+    gltf: dict, reader: Accessors, name: str, prim: dict, world: np.ndarray, idx=None
+) -> RenderPart:
+    """One primitive (or the indices ``idx`` of it) as a RenderPart in the world frame."""
     attrs = prim["attributes"]
     pos = reader.read(attrs["POSITION"]).astype(np.float64)
     pos = pos @ world[:3, :3].T + world[:3, 3]
@@ -232,7 +270,9 @@ def _part(gltf: dict, reader: Accessors, name: str, prim: dict, world: np.ndarra
         nrm = nrm @ np.linalg.inv(world[:3, :3])  # inverse transpose, row vectors
         nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
         normals = nrm.astype(np.float32)
-    if prim.get("indices") is not None:
+    if idx is not None:
+        pass
+    elif prim.get("indices") is not None:
         idx = reader.read(prim["indices"]).astype(np.uint32).reshape(-1)
     else:
         idx = np.arange(len(pos), dtype=np.uint32)

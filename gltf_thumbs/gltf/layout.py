@@ -1,0 +1,233 @@
+"""The baked glb's geometry: vertex accessors, one mesh per LOD and box, joined strips.
+
+Public: ``baked_geometry(gltf, blob, thumbs, parts, material_of, quantize)``
+fills ``gltf``'s nodes, meshes, accessors and the vertex and index
+bufferViews of ``blob`` and returns each LOD's node (glb.py writes the rest);
+``boxes``.
+
+Quantized, the parts are put in a few boxes (``boxes``: none wider than the
+widest part, so no vertex is coarser than the widest part's own int8 step);
+each box's positions are int8 in its 254 steps, dequantized by a node's
+translation and uniform scale. A LOD is one node, with one child node and
+mesh per box (one box: the LOD node itself). A mesh's parts are primitives,
+one per material and vertex group, each the parts' triangle strips joined by
+degenerate triangles (every piece starts at an even position: its winding is
+kept). A primitive's ``extras.parts`` lists ``[part, first, count]``: part
+``part`` is the ``count`` indices from ``first``, a strip of its own. The
+vertices of all LODs are one interleaved bufferView with a POSITION + NORMAL
+accessor pair per vertex group (a box's materials with many vertices alone,
+the rest together: an index into < 256 vertices is one byte). Identical index
+data and identical meshes are stored once. See docs/decisions/gltf.md.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..types import PartGeometry
+from .codec import Blob
+from .container import ARRAY_BUFFER, BYTE, ELEMENT_ARRAY_BUFFER, FLOAT
+from .quantize import dequantization, f32, index_type, position_type, unit_i8, vertex_rows
+from .quantize import quantize as quantize_positions
+from .tube import join_strips
+
+GROUP_JSON = 200  # bytes of JSON a POSITION + NORMAL accessor pair costs, about
+
+
+def baked_geometry(gltf: dict, blob: Blob, thumbs, parts: dict, material_of: dict, quantize: bool):
+    """Append the vertex accessors and the nodes and meshes of every LOD of ``thumbs``;
+    returns the LOD nodes. ``parts``: part -> PartGeometry (the vertices used only)."""
+    budgets = [t.budget for t in thumbs]
+    geoms = [parts[p] for p in sorted(parts)]
+    groups, dequant = [], []
+    for box in boxes(geoms) if quantize else [geoms]:
+        groups.append(_vertex_groups(box, budgets, material_of))
+        dequant.append(
+            dequantization(np.concatenate([g.positions for g in box]), 8) if quantize else None
+        )
+    vertices = _vertex_accessors(gltf, blob, groups, dequant)
+    return _lod_nodes(gltf, blob, thumbs, parts, vertices, material_of, dequant)
+
+
+def boxes(parts: list[PartGeometry]) -> list[list[PartGeometry]]:
+    """``parts`` in boxes no wider (largest extent) than the widest part's box.
+
+    Greedy, widest part first: a part joins the first box that stays within
+    the width, else opens a new one. Most models need one to three.
+    """
+    if not parts:
+        return []
+    lo = {g.part: g.positions.min(axis=0) for g in parts}
+    hi = {g.part: g.positions.max(axis=0) for g in parts}
+    width = {p: float((hi[p] - lo[p]).max()) for p in lo}
+    limit = max(width.values())
+    out: list[list] = []  # [lo, hi, members]
+    for g in sorted(parts, key=lambda g: (-width[g.part], g.part)):
+        for box in out:
+            a, b = np.minimum(box[0], lo[g.part]), np.maximum(box[1], hi[g.part])
+            if float((b - a).max()) <= limit:
+                box[0], box[1] = a, b
+                box[2].append(g)
+                break
+        else:
+            out.append([lo[g.part], hi[g.part], [g]])
+    return [sorted(box[2], key=lambda g: g.part) for box in out]
+
+
+def _vertex_groups(parts: list[PartGeometry], budgets: list[int], material_of: dict):
+    """``parts`` split into groups that each get one POSITION + NORMAL accessor pair.
+
+    The units are the materials (the parts of one colour, drawn by one
+    primitive per LOD when they share a group). An index into a group of
+    < 256 vertices takes one byte, else two; a group costs ~200 bytes of JSON.
+    The materials with the most vertices get a group of their own one by one,
+    and the split with the fewest estimated bytes wins.
+    """
+
+    def width(n: int) -> int:
+        return np.dtype(index_type(n)[1]).itemsize
+
+    units: dict[int, list[PartGeometry]] = {}
+    for g in parts:
+        units.setdefault(material_of[g.part], []).append(g)
+    size = {m: sum(len(g.positions) for g in u) for m, u in units.items()}
+    count = {m: sum(len(g.indices[b]) for g in u for b in budgets if b in g.indices)
+             for m, u in units.items()}  # fmt: skip
+    order = sorted(units, key=lambda m: (-size[m], m))
+    best, best_k = None, 0
+    for k in range(len(order) + 1):
+        own, rest = order[:k], order[k:]
+        n_rest = sum(size[m] for m in rest)
+        cost = GROUP_JSON * (k + bool(rest))
+        cost += sum(count[m] * width(size[m]) for m in own)
+        cost += sum(count[m] for m in rest) * width(n_rest)
+        if best is None or cost < best:
+            best, best_k = cost, k
+    groups = [[g for m in sorted(order[best_k:]) for g in units[m]]]
+    groups += [units[m] for m in sorted(order[:best_k])]
+    return [sorted(g, key=lambda g: g.part) for g in groups if g]
+
+
+def _vertex_accessors(gltf: dict, blob: Blob, boxed: list, dequant: list) -> dict:
+    """One interleaved vertex bufferView; a POSITION + NORMAL accessor pair per group.
+
+    ``boxed``: per box its vertex groups; ``dequant``: per box (translation,
+    scale), or None (float32). Returns part -> (box, attributes, first vertex
+    in its group, index componentType, index dtype).
+    """
+    order = [(b, group) for b, groups in enumerate(boxed) for group in groups]
+    if not order:
+        return {}
+    quantize = dequant[0] is not None
+    normals = np.concatenate([g.normals for _, group in order for g in group])
+    if quantize:
+        values = np.concatenate([quantize_positions(g.positions, *dequant[b], 8)
+                                 for b, group in order for g in group])  # fmt: skip
+        rows, stride, normal_offset = vertex_rows(values, unit_i8(normals))
+        pos_type, nrm_type, nrm_norm = position_type(values), BYTE, {"normalized": True}
+        gltf["extensionsUsed"] = gltf["extensionsRequired"] = ["KHR_mesh_quantization"]
+    else:
+        values = np.concatenate([g.positions for _, group in order for g in group])
+        values = values.astype(np.float32)
+        rows = np.concatenate([values, normals.astype(np.float32)], axis=1).view(np.uint8)
+        stride, normal_offset = 24, 12
+        pos_type, nrm_type, nrm_norm = FLOAT, FLOAT, {}
+    view = blob.add(np.ascontiguousarray(rows), ARRAY_BUFFER)
+    blob.views[view]["byteStride"] = stride
+    out, start = {}, 0
+    for b, group in order:
+        n = sum(len(g.positions) for g in group)
+        v = values[start : start + n]
+        lo, hi = v.min(axis=0).tolist(), v.max(axis=0).tolist()
+        if not quantize:
+            lo, hi = [f32(x) for x in lo], [f32(x) for x in hi]
+        offset = {"byteOffset": start * stride} if start else {}
+        attributes = {"POSITION": len(gltf["accessors"]), "NORMAL": len(gltf["accessors"]) + 1}
+        gltf["accessors"].append({"bufferView": view, **offset, "componentType": pos_type,
+                                  "count": n, "type": "VEC3", "min": lo, "max": hi})  # fmt: skip
+        gltf["accessors"].append({"bufferView": view, "byteOffset": start * stride + normal_offset,
+                                  "componentType": nrm_type, **nrm_norm, "count": n, "type": "VEC3"})  # fmt: skip
+        first = 0
+        for g in group:
+            out[g.part] = (b, attributes, first, *index_type(n))
+            first += len(g.positions)
+        start += n
+    return out
+
+
+class _Indices:
+    """The index bufferView under construction; identical index data is stored once."""
+
+    def __init__(self, gltf: dict):
+        self.gltf, self.chunks, self.size = gltf, [], 0
+        self.pending: list[dict] = []
+        self.index_of: dict[tuple, int] = {}
+
+    def add(self, strip: np.ndarray, ctype: int, dtype) -> int:
+        raw = strip.astype(dtype).tobytes()
+        if (ctype, raw) not in self.index_of:
+            pad = -self.size % np.dtype(dtype).itemsize  # offsets: multiples of the size
+            self.chunks += [b"\x00" * pad, raw]
+            self.size += pad
+            acc = {"bufferView": -1, "byteOffset": self.size, "componentType": ctype,
+                   "count": len(strip), "type": "SCALAR"}  # fmt: skip
+            self.size += len(raw)
+            self.gltf["accessors"].append(acc)
+            self.pending.append(acc)
+            self.index_of[(ctype, raw)] = len(self.gltf["accessors"]) - 1
+        return self.index_of[(ctype, raw)]
+
+    def close(self, blob: Blob) -> None:
+        if self.chunks:
+            view = blob.add(np.frombuffer(b"".join(self.chunks), np.uint8), ELEMENT_ARRAY_BUFFER)
+            for acc in self.pending:
+                acc["bufferView"] = view
+
+
+def _lod_nodes(gltf, blob: Blob, thumbs, parts, vertices, material_of, dequant) -> list[int]:
+    """Per LOD a node ``lod<budget>``: with one box its mesh, else a child node (the
+    box's dequantization) and mesh per box; a primitive per (vertex group, material)."""
+    indices = _Indices(gltf)
+    mesh_of: dict[str, int] = {}
+    nodes = []
+    for t in thumbs:
+        prims: dict[tuple, list[int]] = {}
+        for p in sorted(t.parts_kept):
+            b, attributes = vertices[p][:2]
+            prims.setdefault((b, attributes["POSITION"], material_of[p]), []).append(p)
+        meshes: dict[int, list] = {}
+        for (b, _, material), members in prims.items():
+            _, attributes, _, ctype, dtype = vertices[members[0]]
+            strip, ranges = join_strips(
+                [parts[p].indices[t.budget].astype(np.int64) + vertices[p][2] for p in members]
+            )
+            meshes.setdefault(b, []).append(
+                {"attributes": attributes, "indices": indices.add(strip, ctype, dtype),
+                 "material": material, "mode": 5,
+                 "extras": {"parts": [[p, a, n] for p, (a, n) in zip(members, ranges)]}}
+            )  # fmt: skip
+        placed = []
+        for b, primitives in meshes.items():
+            key = repr(primitives)
+            if key not in mesh_of:
+                gltf["meshes"].append({"primitives": primitives})
+                mesh_of[key] = len(gltf["meshes"]) - 1
+            box = (
+                {}
+                if dequant[b] is None
+                else {"translation": dequant[b][0], "scale": [dequant[b][1]] * 3}
+            )
+            placed.append({"mesh": mesh_of[key], **box})
+        nodes.append(len(gltf["nodes"]))
+        if len(dequant) == 1:
+            gltf["nodes"].append({"name": t.name, **(placed[0] if placed else {})})
+        else:
+            gltf["nodes"].append(
+                {
+                    "name": t.name,
+                    "children": list(range(nodes[-1] + 1, nodes[-1] + 1 + len(placed))),
+                }
+            )
+            gltf["nodes"].extend(placed)
+    indices.close(blob)
+    return nodes
