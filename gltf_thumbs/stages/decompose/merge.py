@@ -44,23 +44,15 @@ class _Greedy:
         self.small = o.small_region * total_area
         self.w_thick, self.power = o.w_thick, o.small_power
 
-    def cost(self, a: int, b: int) -> float:
-        L, K = self.nbr[a][b]
-        c = K / L if L > 0 else 0.0
-        area, tw = self.area, self.tw
-        c += self.w_thick * abs(tw[a] / area[a] - tw[b] / area[b])
-        s = min(area[a], area[b]) / self.small
-        if s < 1:
-            c *= s**self.power
-        return c
-
     def merge(self, a: int, b: int, c: float, heap: list) -> None:
-        """Merge region b into a (a merge of cost c); push a's new pairs."""
-        nbr, ver = self.nbr, self.ver
+        """Merge region b into a (a merge of cost c); push a's new pairs with
+        their costs (``merge_patches``; written out here, not in a method:
+        this loop is most of the first pass's time)."""
+        nbr, ver, area, tw = self.nbr, self.ver, self.area, self.tw
         self.inner[a] = max(self.inner[a], self.inner[b], c)
         self.parent[b] = a
-        self.area[a] += self.area[b]
-        self.tw[a] += self.tw[b]
+        area[a] += area[b]
+        tw[a] += tw[b]
         na = nbr[a]
         del na[b]
         for s_, e in nbr[b].items():
@@ -79,12 +71,21 @@ class _Greedy:
         nbr[b] = {}
         ver[a] += 1
         ver[b] += 1
-        va = ver[a]
-        for s_ in na:
+        va, aa = ver[a], area[a]
+        ma = tw[a] / aa
+        small, w_thick, power = self.small, self.w_thick, self.power
+        push = heapq.heappush
+        for s_, (L, K) in na.items():
+            # the same arithmetic as ``_first_costs`` (|x - y|, min symmetric)
+            cc = K / L if L > 0 else 0.0
+            cc += w_thick * abs(ma - tw[s_] / area[s_])
+            sm = min(aa, area[s_]) / small
+            if sm < 1:
+                cc *= sm**power
             if a < s_:
-                heapq.heappush(heap, (self.cost(a, s_), a, s_, va, ver[s_]))
+                push(heap, (cc, a, s_, va, ver[s_]))
             else:
-                heapq.heappush(heap, (self.cost(s_, a), s_, a, ver[s_], va))
+                push(heap, (cc, s_, a, ver[s_], va))
 
 
 def merge_patches(pg: PatchGraph, thick: np.ndarray, total_area: float, o: DecomposeOptions):
@@ -103,7 +104,9 @@ def merge_patches(pg: PatchGraph, thick: np.ndarray, total_area: float, o: Decom
     st = _Greedy(pg, thick, total_area, o)
     nbr, ver, inner, area = st.nbr, st.ver, st.inner, st.area
     adapt, stop = o.adaptive * total_area, o.merge_cost
-    heap = [(st.cost(a, b), a, b, 0, 0) for a in range(len(nbr)) for b in nbr[a] if a < b]
+    heap = list(
+        zip(_first_costs(pg, st).tolist(), pg.ea.tolist(), pg.eb.tolist(), *[[0] * len(pg.ea)] * 2)
+    )
     heapq.heapify(heap)
     while heap:
         c, a, b, va, vb = heapq.heappop(heap)
@@ -122,6 +125,18 @@ def merge_patches(pg: PatchGraph, thick: np.ndarray, total_area: float, o: Decom
         if (nxt == root).all():
             return root
         root = nxt
+
+
+def _first_costs(pg: PatchGraph, st: _Greedy) -> np.ndarray:
+    """(q,) first-pass cost of every adjacent patch pair (``merge_patches``),
+    at once; ``_Greedy.merge`` computes the same in Python floats."""
+    L, K = pg.length, pg.length * pg.kappa
+    area, tw = np.asarray(st.area), np.asarray(st.tw)
+    c = np.where(L > 0, K / np.where(L > 0, L, 1.0), 0.0)
+    mt = tw / area
+    c = c + st.w_thick * np.abs(mt[pg.ea] - mt[pg.eb])
+    s = np.minimum(area[pg.ea], area[pg.eb]) / st.small
+    return np.where(s < 1, c * s**st.power, c)
 
 
 def pair_stats(pg: PatchGraph, reg: np.ndarray):

@@ -95,11 +95,10 @@ def prepare(mesh: Mesh) -> Geo:
     # the valid faces in a canonical order (by their sorted merged vertex
     # indices, which follow the positions): every later sum runs in the same
     # order whatever the order of the file, so its rounding does too
-    keep = np.flatnonzero(ok)
-    fs = np.sort(fm[keep], axis=1)
-    keep = keep[np.lexsort((fm[keep, 2], fm[keep, 1], fm[keep, 0], fs[:, 2], fs[:, 1], fs[:, 0]))]
+    keep = _canonical_order(fm, np.flatnonzero(ok), len(vm))
     faces, area = fm[keep], dbl[keep] / 2
     normal = cr[keep] / dbl[keep, None]
+    tk = tri[keep]  # (the centroid: the sum mean(axis=1) makes, divided by 3)
     fa, fb, agree, elen = _dual(faces, vm)
     k = len(faces)
     adj = coo_matrix((np.ones(len(fa)), (fa, fb)), shape=(k, k))
@@ -118,7 +117,7 @@ def prepare(mesh: Mesh) -> Geo:
         keep=keep,
         area=area,
         normal=normal,
-        centroid=tri[keep].mean(axis=1),
+        centroid=(tk[:, 0] + tk[:, 1] + tk[:, 2]) / 3,
         fa=fa,
         fb=fb,
         elen=elen,
@@ -140,6 +139,22 @@ def _merge_vertices(v: np.ndarray, lo: np.ndarray, diag: float):
     inv = np.unique(key, return_inverse=True)[1].ravel()
     o = np.lexsort((v[:, 2], v[:, 1], v[:, 0], inv))
     return v[o[np.r_[True, inv[o][1:] != inv[o][:-1]]]], inv
+
+
+def _canonical_order(fm: np.ndarray, keep: np.ndarray, nv: int) -> np.ndarray:
+    """``keep`` (indices of valid faces of ``fm``) sorted by each face's
+    sorted vertex numbers, then by its vertices as stored (a face repeated
+    with another winding). One int64 key when it fits (a 6-key lexsort
+    costs 20 ms on 30k faces), the lexsort where the key ties or overflows."""
+    f = fm[keep]
+    fs = np.sort(f, axis=1)
+    if nv < 2_000_000:
+        key = (fs[:, 0] * nv + fs[:, 1]) * nv + fs[:, 2]
+        o = np.argsort(key, kind="stable")
+        ks = key[o]
+        if not (ks[1:] == ks[:-1]).any():
+            return keep[o]
+    return keep[np.lexsort((f[:, 2], f[:, 1], f[:, 0], fs[:, 2], fs[:, 1], fs[:, 0]))]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -17,8 +17,10 @@ from .prepare import Geo
 
 def longest_edge(g: Geo) -> np.ndarray:
     """(k,) length of each valid face's longest edge."""
-    f, v = g.faces, g.vertices
-    return np.linalg.norm(v[f] - v[f[:, [1, 2, 0]]], axis=2).max(axis=1)
+    t = g.vertices[g.faces]
+    d = t - t[:, [1, 2, 0]]
+    # squared lengths summed as np.linalg.norm does, one root per face
+    return np.sqrt((d[..., 0] ** 2 + d[..., 1] ** 2 + d[..., 2] ** 2).max(axis=1))
 
 
 def refine(
