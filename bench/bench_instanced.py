@@ -40,13 +40,13 @@ GRID = tuple(round(1 - 0.05 * i, 2) for i in range(17))  # 1.0 .. 0.2 in steps o
 VARIANTS = {
     "default": D,
     "family of 4 (before)": dataclasses.replace(
-        D, tapers=(1.0, 0.75, 0.5, 0.25), per_class=12, max_classes=4
+        D, tapers=(1.0, 0.75, 0.5, 0.25), per_class=12, max_classes=4, class_gain=0.0
     ),  # fmt: skip
-    "1 class a LOD": dataclasses.replace(D, per_class=10**6),
+    "1 class a LOD": dataclasses.replace(D, max_classes=1),
     "at most 3 classes": dataclasses.replace(D, max_classes=3),
     "no gain rule": dataclasses.replace(D, class_gain=0.0),
-    "up to 4 gain 0.3": dataclasses.replace(D, max_classes=4),
-    "up to 4 gain 0.5": dataclasses.replace(D, max_classes=4, class_gain=0.5),
+    "at most 1 class in 10": dataclasses.replace(D, per_class=10),
+    "up to 4 gain 0.2": dataclasses.replace(D, max_classes=4, class_gain=0.2),
     "no taper": dataclasses.replace(D, tapers=(1.0,)),
     "17 tapers 4 classes": dataclasses.replace(D, tapers=GRID, max_classes=4),
     "short rotations": dataclasses.replace(D, rotation_bits=16),

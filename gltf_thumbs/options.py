@@ -194,12 +194,12 @@ class InstancedOptions:
     # the family of unit frustums: narrow-end radius over wide-end radius; a
     # LOD draws the few of them that fit its d-cylinders best
     tapers: tuple[float, ...] = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2)
-    # a LOD of n d-cylinders uses at most ceil(n / per_class) of the tapers,
-    # and at most max_classes (each costs ~0.6 KB of JSON a LOD)
-    per_class: int = 10
+    # a LOD of n d-cylinders uses at most ceil(n / per_class) and at most
+    # max_classes of the tapers (each costs ~0.6 KB of JSON a LOD); a class
+    # past the first only where it lowers the LOD's total residual by at least
+    # class_gain (docs/decisions/instanced.md: two at LOD 7 too, +0.016 IoU)
+    per_class: int = 1
     max_classes: int = 2
-    # a class past the first only where it lowers the LOD's total residual by
-    # at least this share (0: always up to the limits above)
     class_gain: float = 0.3
     nseg: int = 12  # segments around every unit frustum
     # normalized byte quaternions (16 = short: IoU within 0.001, 4 bytes more each)

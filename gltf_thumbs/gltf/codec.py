@@ -101,22 +101,36 @@ def _decode_rotation(i: int, three: np.ndarray) -> np.ndarray:
     return _rotation_of(q / np.linalg.norm(q))
 
 
-SLICE_STEPS = 255  # uint8 slices: value = min + q / 255 * (max - min)
+SLICE_STEPS = 255  # uint8 slices: value = min + q / steps * (max - min), steps <= 255
+# a column's steps: one per 1/SLICE_PER_DIAGONAL of the bounds' diagonal of its
+# range, at most 255 (0: always 255); a small range (a straight part's centres)
+# then takes few steps, and its deltas deflate to less
+SLICE_PER_DIAGONAL = 4096
+
+
+def _slice_steps(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Steps of each slice column from its stored int16 min and max (exact integers)."""
+    if not SLICE_PER_DIAGONAL:
+        return np.full(len(lo), SLICE_STEPS, np.int64)
+    span = (np.asarray(hi) - np.asarray(lo)).astype(np.int64)  # in 2 / FRAME_STEPS diagonals
+    return np.clip((span * 2 * SLICE_PER_DIAGONAL + FRAME_STEPS - 1) // FRAME_STEPS, 1, SLICE_STEPS)
 
 
 def _encode_part(part: Part, centre: np.ndarray, unit: float):
     """(int16 frame row, rotation's left-out axis, (k, 4) uint8 slices) of ``part``.
 
-    The slices are quantized between their own min and max (so q = 0 and 255
-    occur and decoding then encoding again gives the same row); a column whose
-    stored min and max are one step is all q = 0.
+    The slices are quantized between their own min and max (so q = 0 and the
+    column's steps occur and decoding then encoding again gives the same row);
+    a column whose stored min and max are the same step is all q = 0.
     """
     axis, three = _encode_rotation(part.rotation)
     values = np.concatenate([part.centers, part.radii], axis=1)  # (k, 4)
     vmin, vmax = values.min(axis=0), values.max(axis=0)
-    lo, hi = np.round(vmin / unit), np.round(vmax / unit)
+    lo = np.clip(np.round(vmin / unit), -FRAME_STEPS, FRAME_STEPS)
+    hi = np.clip(np.round(vmax / unit), -FRAME_STEPS, FRAME_STEPS)
     span = np.where((hi > lo) & (vmax > vmin), vmax - vmin, np.inf)
-    q = np.clip(np.round((values - vmin) / span * SLICE_STEPS), 0, SLICE_STEPS).astype(np.uint8)
+    steps = _slice_steps(lo, hi)
+    q = np.clip(np.round((values - vmin) / span * steps), 0, steps).astype(np.uint8)
     x = np.round(np.array([part.x0, part.x0 + part.n_slices * part.dx]) / unit)
     t = np.round((np.asarray(part.translation) - centre) / unit)
     row = np.concatenate([three, t, x, lo, hi])
@@ -228,7 +242,7 @@ def decode_parts(obj: dict, view_bytes) -> PartsDescriptor:
     for i, (f, k) in enumerate(zip(frames, n_slices)):
         lo, hi = f[8:12] * unit, f[12:16] * unit
         q = np.cumsum(deltas[first : first + k], axis=0, dtype=np.uint8).astype(np.float64)
-        values = lo + q / SLICE_STEPS * (hi - lo)
+        values = lo + q / _slice_steps(f[8:12], f[12:16]) * (hi - lo)
         parts.append(
             Part(
                 rotation=_decode_rotation(int(axes[i]), f[:3]),
