@@ -304,3 +304,21 @@ def test_boxes_of_parts_are_int8_under_their_own_node(converted):
         q = np.concatenate(qs)
         assert 120 <= np.abs(q).max() <= 127
         assert np.ptp(q, axis=0).max() * scale <= widest * 1.02  # no box wider than a part
+
+
+def test_small_split_file_colours_its_vertices(converted):
+    """The LOD 7 split file is smaller with the colours as COLOR_0 (one white material,
+    one int16 box, fewer primitives): it shows the same parts in the same colours."""
+    from gltf_thumbs.renderer import load_model
+
+    small = converted.with_name("figure.lod7.glb")
+    g = read_glb(small, require_descriptor=False).gltf
+    prims = [p for m in g["meshes"] for p in m["primitives"]]
+    assert all("COLOR_0" in p["attributes"] for p in prims) and len(g["materials"]) == 1
+    assert len(prims) < len(read_glb(converted).thumbnails[0].parts_kept)
+    assert {g["accessors"][p["attributes"]["POSITION"]]["componentType"] for p in prims} == {5122}
+    whole = {p.name: p.color for p in load_model(converted).lod(7).parts}
+    split = {p.name: p.color for p in load_model(small).lod(7).parts}
+    assert sorted(split) == sorted(whole)
+    for name, colour in split.items():  # linear bytes: within 1/255
+        np.testing.assert_allclose(colour, whole[name], atol=0.5 / 255 + 1e-6)

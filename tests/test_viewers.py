@@ -80,6 +80,7 @@ def models(tmp_path_factory) -> dict[str, Path]:
     for name in ("figure", "table"):
         convert(d / f"{name}.obj", d / f"{name}.glb", lods=(7, 20, 50), options=opts)
         out[name] = d / f"{name}.glb"
+    out["figure.lod7"] = d / "figure.lod7.glb"  # colours per vertex (COLOR_0), int16
     return out
 
 
@@ -243,7 +244,7 @@ def _save_failure(name: str, web: np.ndarray, py: np.ndarray) -> Path:
     return path
 
 
-@pytest.mark.parametrize("name", ["figure", "table"])
+@pytest.mark.parametrize("name", ["figure", "table", "figure.lod7"])
 @pytest.mark.browser
 @pytest.mark.gl
 def test_three_loads_every_lod_and_matches_pyrender(models, browser, name):

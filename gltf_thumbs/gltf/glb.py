@@ -8,7 +8,8 @@ default) whose node holds the LOD's meshes: its parts as primitives, one per
 material colour, their triangle strips joined, part identity in the
 primitives' ``extras.parts`` (``layout``). Quantized (the default), positions
 are int8 in a few boxes of parts, each dequantized by its node's translation
-and uniform scale (``quantize``). The parts descriptor sits in the root
+and uniform scale (``quantize``); a file that is smaller with the colours per
+vertex (COLOR_0, int16 positions in one box) is written that way. The parts descriptor sits in the root
 extras, each LOD's thumbnail descriptor in its scene's extras (``codec``).
 The JSON is a dict packed by ``container``.
 docs/descriptor.md is the contract; docs/decisions/gltf.md has the layout's
@@ -76,9 +77,38 @@ def glb_bytes(
     and int8 normalized normals: 8 bytes a vertex instead of 24.
 
     ``descriptor`` None leaves the parts descriptor out (the ``--split`` files).
+
+    The part colours are materials (one per colour, a primitive per colour and
+    box and LOD, int8 positions per box of parts) or each vertex's COLOR_0 (one
+    white material, a primitive per vertex group and LOD, int16 positions in
+    one box: 12 or 16 bytes a vertex), whichever file is smaller: vertex
+    colours win for files of few vertices and several colours (most LOD 7 files).
     """
     thumbs = [t for t in geometry.thumbnails if budgets is None or t.budget in budgets]
     thumbs.sort(key=lambda t: t.budget)
+    args = (descriptor, geometry, source, thumbs, quantize, settings, colors)
+    by_material = _glb(*args, vertex_colours=False)
+    shown = {p for t in thumbs for p in t.parts_kept}
+    if not all(_bytes_keep(part_colour(p, colors)) for p in shown):
+        return by_material
+    by_vertex = _glb(*args, vertex_colours=True)
+    return by_vertex if len(by_vertex) < len(by_material) else by_material
+
+
+def _bytes_keep(colour) -> bool:
+    """Whether a linear colour as COLOR_0 bytes (q / 255) shows within 2 levels of 255
+    of it in sRGB (near black a linear byte is a coarse step: then materials)."""
+
+    def srgb(x):
+        x = np.asarray(x, np.float64)
+        return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.abs(x) ** (1 / 2.4) - 0.055)
+
+    q = np.round(np.asarray(colour, np.float64) * 255) / 255
+    return bool(np.abs(srgb(q) - srgb(colour)).max() * 255 <= 2)
+
+
+def _glb(descriptor, geometry, source, thumbs, quantize, settings, colors, vertex_colours):
+    """``glb_bytes`` of ``thumbs`` with the colours as materials or as COLOR_0."""
     blob = Blob()
     gltf: dict = {
         "asset": {"version": "2.0", "generator": f"gltf-thumbs {__version__}"},
@@ -98,10 +128,15 @@ def glb_bytes(
     colours = list(dict.fromkeys(part_colour(p, colors) for p in shown))
     gltf["materials"] = [_material(c) for c in colours]
     material_of = {p: colours.index(part_colour(p, colors)) for p in shown}
+    per_vertex = None
+    if vertex_colours:  # one white material, the colours in COLOR_0
+        gltf["materials"] = [{"pbrMetallicRoughness": {"metallicFactor": 0}}]
+        per_vertex = {p: part_colour(p, colors) for p in shown}
+        material_of = dict.fromkeys(shown, 0)
     # a file of some LODs only (--split) keeps only the vertices they use
     by_part = {g.part: g for g in geometry.parts}
     by_part = {p: _used_only(by_part[p], [t.budget for t in thumbs]) for p in shown}
-    nodes = baked_geometry(gltf, blob, thumbs, by_part, material_of, quantize)
+    nodes = baked_geometry(gltf, blob, thumbs, by_part, material_of, quantize, per_vertex)
     for t, node in zip(thumbs, nodes):
         gltf["scenes"].append(
             {"name": t.name, "nodes": [node], "extras": {EXTRAS_KEY: encode_thumbnail(t, blob)}}

@@ -1,23 +1,20 @@
 """The baked glb's geometry: vertex accessors, one mesh per LOD and box, joined strips.
 
-Public: ``baked_geometry(gltf, blob, thumbs, parts, material_of, quantize)``
-fills ``gltf``'s nodes, meshes, accessors and the vertex and index
+Public: ``baked_geometry(gltf, blob, thumbs, parts, material_of, quantize,
+colours)`` fills ``gltf``'s nodes, meshes, accessors and the vertex and index
 bufferViews of ``blob`` and returns each LOD's node (glb.py writes the rest);
-``boxes``.
-
-Quantized, the parts are put in a few boxes (``boxes``: none wider than the
-widest part, so no vertex is coarser than the widest part's own int8 step);
-each box's positions are int8 in its 254 steps, dequantized by a node's
-translation and uniform scale. A LOD is one node, with one child node and
-mesh per box (one box: the LOD node itself). A mesh's parts are primitives,
-one per material and vertex group, each the parts' triangle strips joined by
-degenerate triangles (every piece starts at an even position: its winding is
-kept). A primitive's ``extras.parts`` lists ``[part, first, count]``: part
-``part`` is the ``count`` indices from ``first``, a strip of its own. The
-vertices of all LODs are one interleaved bufferView with a POSITION + NORMAL
-accessor pair per vertex group (a box's materials with many vertices alone,
-the rest together: an index into < 256 vertices is one byte). Identical index
-data and identical meshes are stored once. See docs/decisions/gltf.md.
+``boxes``. Quantized, the parts are put in boxes none wider than the widest
+part (``boxes``), int8 positions in each box's 254 steps under a node's
+translation and uniform scale (so no vertex is coarser than the widest part's
+own step); a LOD is a node with one child node and mesh per box (one box: the
+LOD node itself). A mesh's primitives are one per material and vertex group,
+each its parts' strips joined by degenerate triangles (every piece at an even
+position: its winding kept); ``extras.parts`` lists ``[part, first, count]``.
+With ``colours`` the parts' colours are COLOR_0 (one material, a primitive per
+vertex group) and positions int16 in one box. The vertices of all LODs are one
+interleaved bufferView, an accessor set per vertex group (< 256 vertices: one
+byte an index); identical index data and meshes are stored once.
+See docs/decisions/gltf.md.
 """
 
 from __future__ import annotations
@@ -26,7 +23,7 @@ import numpy as np
 
 from ..types import PartGeometry
 from .codec import Blob
-from .container import ARRAY_BUFFER, BYTE, ELEMENT_ARRAY_BUFFER, FLOAT
+from .container import ARRAY_BUFFER, BYTE, ELEMENT_ARRAY_BUFFER, FLOAT, UBYTE
 from .quantize import dequantization, f32, index_type, position_type, unit_i8, vertex_rows
 from .quantize import quantize as quantize_positions
 from .tube import join_strips
@@ -34,18 +31,29 @@ from .tube import join_strips
 GROUP_JSON = 200  # bytes of JSON a POSITION + NORMAL accessor pair costs, about
 
 
-def baked_geometry(gltf: dict, blob: Blob, thumbs, parts: dict, material_of: dict, quantize: bool):
+def baked_geometry(
+    gltf: dict, blob: Blob, thumbs, parts: dict, material_of: dict, quantize: bool, colours=None
+):
     """Append the vertex accessors and the nodes and meshes of every LOD of ``thumbs``;
-    returns the LOD nodes. ``parts``: part -> PartGeometry (the vertices used only)."""
+    returns the LOD nodes. ``parts``: part -> PartGeometry (the vertices used only).
+
+    ``colours``: part -> linear RGB, written as each vertex's COLOR_0: then every
+    part has material 0, any parts can share a primitive, and quantized
+    positions are int16 in one box (as precise as the boxes' int8 or more, one
+    node per LOD); None: the parts' colours are their materials."""
     budgets = [t.budget for t in thumbs]
     geoms = [parts[p] for p in sorted(parts)]
     groups, dequant = [], []
-    for box in boxes(geoms) if quantize else [geoms]:
-        groups.append(_vertex_groups(box, budgets, material_of))
-        dequant.append(
-            dequantization(np.concatenate([g.positions for g in box]), 8) if quantize else None
-        )
-    vertices = _vertex_accessors(gltf, blob, groups, dequant)
+    # with vertex colours a group costs its own primitive in every LOD as well
+    # (~190 B each) and its COLOR_0 accessor
+    unit = (lambda p: p) if colours else material_of.get
+    cost = GROUP_JSON + (100 + 190 * len(budgets) if colours else 0)
+    bits = 16 if colours else 8
+    for box in [geoms] if colours or not quantize else boxes(geoms):
+        groups.append(_vertex_groups(box, budgets, unit, cost))
+        where = np.concatenate([g.positions for g in box])
+        dequant.append((*dequantization(where, bits), bits) if quantize else None)
+    vertices = _vertex_accessors(gltf, blob, groups, dequant, colours)
     return _lod_nodes(gltf, blob, thumbs, parts, vertices, material_of, dequant)
 
 
@@ -74,14 +82,15 @@ def boxes(parts: list[PartGeometry]) -> list[list[PartGeometry]]:
     return [sorted(box[2], key=lambda g: g.part) for box in out]
 
 
-def _vertex_groups(parts: list[PartGeometry], budgets: list[int], material_of: dict):
+def _vertex_groups(parts: list[PartGeometry], budgets: list[int], unit_of, group_json: int):
     """``parts`` split into groups that each get one POSITION + NORMAL accessor pair.
 
-    The units are the materials (the parts of one colour, drawn by one
-    primitive per LOD when they share a group). An index into a group of
-    < 256 vertices takes one byte, else two; a group costs ~200 bytes of JSON.
-    The materials with the most vertices get a group of their own one by one,
-    and the split with the fewest estimated bytes wins.
+    The units (``unit_of(part)``) are the materials (the parts of one colour,
+    drawn by one primitive per LOD when they share a group), or the parts with
+    vertex colours. An index into a group of < 256 vertices takes one byte,
+    else two; a group costs ``group_json`` bytes of JSON. The units with the
+    most vertices get a group of their own one by one, and the split with the
+    fewest estimated bytes wins.
     """
 
     def width(n: int) -> int:
@@ -89,7 +98,7 @@ def _vertex_groups(parts: list[PartGeometry], budgets: list[int], material_of: d
 
     units: dict[int, list[PartGeometry]] = {}
     for g in parts:
-        units.setdefault(material_of[g.part], []).append(g)
+        units.setdefault(unit_of(g.part), []).append(g)
     size = {m: sum(len(g.positions) for g in u) for m, u in units.items()}
     count = {m: sum(len(g.indices[b]) for g in u for b in budgets if b in g.indices)
              for m, u in units.items()}  # fmt: skip
@@ -98,7 +107,7 @@ def _vertex_groups(parts: list[PartGeometry], budgets: list[int], material_of: d
     for k in range(len(order) + 1):
         own, rest = order[:k], order[k:]
         n_rest = sum(size[m] for m in rest)
-        cost = GROUP_JSON * (k + bool(rest))
+        cost = group_json * (k + bool(rest))
         cost += sum(count[m] * width(size[m]) for m in own)
         cost += sum(count[m] for m in rest) * width(n_rest)
         if best is None or cost < best:
@@ -108,12 +117,13 @@ def _vertex_groups(parts: list[PartGeometry], budgets: list[int], material_of: d
     return [sorted(g, key=lambda g: g.part) for g in groups if g]
 
 
-def _vertex_accessors(gltf: dict, blob: Blob, boxed: list, dequant: list) -> dict:
-    """One interleaved vertex bufferView; a POSITION + NORMAL accessor pair per group.
+def _vertex_accessors(gltf: dict, blob: Blob, boxed: list, dequant: list, colours=None) -> dict:
+    """One interleaved vertex bufferView; a POSITION + NORMAL (+ COLOR_0) accessor set per group.
 
     ``boxed``: per box its vertex groups; ``dequant``: per box (translation,
-    scale), or None (float32). Returns part -> (box, attributes, first vertex
-    in its group, index componentType, index dtype).
+    scale, bits), or None (float32); ``colours``: part -> RGB for COLOR_0 (RGBA
+    uint8 normalized, alpha 1, 4 bytes a vertex). Returns part -> (box, attributes, first
+    vertex in its group, index componentType, index dtype).
     """
     order = [(b, group) for b, groups in enumerate(boxed) for group in groups]
     if not order:
@@ -121,7 +131,7 @@ def _vertex_accessors(gltf: dict, blob: Blob, boxed: list, dequant: list) -> dic
     quantize = dequant[0] is not None
     normals = np.concatenate([g.normals for _, group in order for g in group])
     if quantize:
-        values = np.concatenate([quantize_positions(g.positions, *dequant[b], 8)
+        values = np.concatenate([quantize_positions(g.positions, *dequant[b])
                                  for b, group in order for g in group])  # fmt: skip
         rows, stride, normal_offset = vertex_rows(values, unit_i8(normals))
         pos_type, nrm_type, nrm_norm = position_type(values), BYTE, {"normalized": True}
@@ -132,6 +142,13 @@ def _vertex_accessors(gltf: dict, blob: Blob, boxed: list, dequant: list) -> dic
         rows = np.concatenate([values, normals.astype(np.float32)], axis=1).view(np.uint8)
         stride, normal_offset = 24, 12
         pos_type, nrm_type, nrm_norm = FLOAT, FLOAT, {}
+    if colours:
+        rgb = [np.tile(np.round(np.asarray(colours[g.part]) * 255), (len(g.positions), 1))
+               for _, group in order for g in group]  # fmt: skip
+        rgba = np.full((len(rows), 4), 255, np.uint8)  # RGBA: trimesh exports only VEC4 colours
+        rgba[:, :3] = np.concatenate(rgb)
+        rows, colour_offset = np.concatenate([rows, rgba], axis=1), stride
+        stride += 4
     view = blob.add(np.ascontiguousarray(rows), ARRAY_BUFFER)
     blob.views[view]["byteStride"] = stride
     out, start = {}, 0
@@ -147,6 +164,11 @@ def _vertex_accessors(gltf: dict, blob: Blob, boxed: list, dequant: list) -> dic
                                   "count": n, "type": "VEC3", "min": lo, "max": hi})  # fmt: skip
         gltf["accessors"].append({"bufferView": view, "byteOffset": start * stride + normal_offset,
                                   "componentType": nrm_type, **nrm_norm, "count": n, "type": "VEC3"})  # fmt: skip
+        if colours:
+            attributes["COLOR_0"] = len(gltf["accessors"])
+            gltf["accessors"].append({"bufferView": view, "byteOffset": start * stride + colour_offset,
+                                      "componentType": UBYTE, "normalized": True, "count": n,
+                                      "type": "VEC4"})  # fmt: skip
         first = 0
         for g in group:
             out[g.part] = (b, attributes, first, *index_type(n))

@@ -293,4 +293,8 @@ def _part(
         pbr = gltf["materials"][prim["material"]].get("pbrMetallicRoughness") or {}
         if "baseColorFactor" in pbr:
             color = np.asarray(pbr["baseColorFactor"], np.float32)
+    if idx is not None and "COLOR_0" in attrs and len(faces):
+        # a part of our baked files (extras.parts) coloured per vertex: one colour a part
+        rgb = reader.read(attrs["COLOR_0"])[used][:, :3]
+        color = color * np.append(rgb.mean(axis=0), 1).astype(np.float32)
     return RenderPart(name, pos.astype(np.float32), normals, faces, color)

@@ -14,7 +14,7 @@
  *   per-part index accessors all read alike; modes 4 (triangles), 5 (strips,
  *   three.js' toTrianglesDrawMode order) and 6 (fans) become one triangle
  *   list per LOD with world-space positions, normals (inverse-transpose of
- *   the node matrix) and the part's baseColorFactor per vertex (one draw
+ *   the node matrix) and the part's baseColorFactor (times COLOR_0) per vertex (one draw
  *   call per model, like view.js' mergeLod). Degenerate strip triangles are
  *   dropped. EXT_mesh_gpu_instancing (our instanced glbs) is expanded on
  *   load: each instance is its node's mesh under T * R * S, tinted by its
@@ -152,13 +152,14 @@
         if ((mode !== 4 && mode !== 5 && mode !== 6) || p.attributes.POSITION === undefined) continue;
         const P = attr(p.attributes.POSITION), count = P.length / 3;
         const N = p.attributes.NORMAL !== undefined ? attr(p.attributes.NORMAL) : null;
+        const C = p.attributes.COLOR_0 !== undefined ? attr(p.attributes.COLOR_0) : null; // times the material's
         const ix = p.indices !== undefined ? attr(p.indices, true) : null;
         const tris = triangles(ix, ix ? ix.length : count, mode);
         const mat = J.materials && p.material !== undefined ? J.materials[p.material] : null;
         const f0 = (mat && mat.pbrMetallicRoughness && mat.pbrMetallicRoughness.baseColorFactor) || [1, 1, 1, 1];
         const f = tint ? f0.map((v, k) => (k < 3 ? v * tint[k] : v)) : f0;
         // a part's vertices: only those its indices use (a shared LOD accessor holds every part's)
-        chunks.push({ P, N, tris, m, color: f, count });
+        chunks.push({ P, N, C, tris, m, color: f, count });
         nt += tris.length / 3;
       }
       const remap = chunks.map((c) => compact(c));
@@ -180,6 +181,7 @@
             normals[o] = nx / l; normals[o + 1] = ny / l; normals[o + 2] = nz / l;
           }
           colors[o] = c.color[0]; colors[o + 1] = c.color[1]; colors[o + 2] = c.color[2];
+          if (c.C) { const w = c.C.length / c.count, q = used[u] * w; colors[o] *= c.C[q]; colors[o + 1] *= c.C[q + 1]; colors[o + 2] *= c.C[q + 2]; }
         }
         for (let t = 0; t < c.tris.length; t++) indices[i0 + t] = v0 + local[c.tris[t]];
         if (!c.N) faceNormals(positions, normals, indices, i0, c.tris.length, v0, used.length);

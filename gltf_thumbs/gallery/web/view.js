@@ -181,7 +181,7 @@
     for (const m of parts) {
       const g = m.geometry, P = g.attributes.position, N = g.attributes.normal;
       nm.getNormalMatrix(m.matrixWorld);
-      const c = m.color;
+      const c = m.color, C = g.attributes.color; // COLOR_0 (our small baked files) times the material's
       for (let i = 0; i < P.count; i++) {
         p.fromBufferAttribute(P, i).applyMatrix4(m.matrixWorld);
         pos[3 * (v0 + i)] = p.x; pos[3 * (v0 + i) + 1] = p.y; pos[3 * (v0 + i) + 2] = p.z;
@@ -190,6 +190,7 @@
           nrm[3 * (v0 + i)] = p.x; nrm[3 * (v0 + i) + 1] = p.y; nrm[3 * (v0 + i) + 2] = p.z;
         }
         col[3 * (v0 + i)] = c.r; col[3 * (v0 + i) + 1] = c.g; col[3 * (v0 + i) + 2] = c.b;
+        if (C) { col[3 * (v0 + i)] *= C.getX(i); col[3 * (v0 + i) + 1] *= C.getY(i); col[3 * (v0 + i) + 2] *= C.getZ(i); }
       }
       if (g.index) {
         const ix = g.index.array;
