@@ -90,6 +90,9 @@ class DecomposeOptions:
     # ... and only a tube: its distance bins are rings of at most this spread
     # (RMS distance to the ring's centroid) over the local thickness
     bend_max_spread: float = 2.0
+    # ... closed around its centroid: the length of the ring's area-weighted
+    # mean normal (median over the rings) at most this (1 = no test)
+    bend_max_facing: float = 0.5
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,20 @@ def u_tube():
     return surface_nets(parts, (-1.3, -0.3, -1.3), (1.3, 0.3, 2.3), 0.04)
 
 
+def u_ribbon(n: int = 120, m: int = 8, width: float = 0.3):
+    """An open strip bent along u_tube's centreline (a sheet, not a tube):
+    (vertices, faces)."""
+    s = np.linspace(0, 1, n) * (4.0 + np.pi)
+    ang = np.pi + np.clip(s - 2.0, 0, np.pi)
+    x = np.where(s < 2.0, -1.0, np.where(s > 2.0 + np.pi, 1.0, np.cos(ang)))
+    z = np.where(s < 2.0, 2.0 - s, np.where(s > 2.0 + np.pi, s - 2.0 - np.pi, np.sin(ang)))
+    y = np.linspace(-width / 2, width / 2, m)
+    v = np.stack([np.repeat(x, m), np.tile(y, n), np.repeat(z, m)], axis=1)
+    p = (np.arange(n - 1)[:, None] * m + np.arange(m - 1)).ravel()
+    f = np.concatenate([np.stack([p, p + m, p + 1], 1), np.stack([p + 1, p + m, p + m + 1], 1)])
+    return v, f
+
+
 def mug():
     """A fat cylinder-like body with a ring handle through which one can see."""
     parts = [
@@ -252,6 +266,20 @@ def test_bent_tube_is_split_into_nearly_straight_parts():
         x = cen[cut.face_labels == k]
         s = np.linalg.svd(x - x.mean(axis=0), compute_uv=False)
         assert s[1] / s[0] < 0.6, f"bend-split part {k} bends ({s[1] / s[0]:.2f})"
+
+
+def test_bent_sheet_is_not_cut_as_a_tube():
+    """A strip bent into a U (a draped torso's strip, half a limb cut along
+    its length) is no tube: its rings face one way (bend_max_facing), so the
+    bent-part split leaves it whole; without that test it is cut."""
+    v, f = u_ribbon()
+    mesh = Mesh(v, f, "u-ribbon")
+    whole = dict(merge_cost=1e9, adaptive=1e9, part_logit=(100.0, 0.0, 0.0, 0.0))
+    d = decompose(mesh, DecomposeOptions(**whole))
+    check_contract(mesh, d)
+    assert d.n_parts == 1 and d.info["bend_cuts"] == 0
+    cut = decompose(mesh, DecomposeOptions(bend_max_facing=1.0, **whole))
+    assert cut.info["bend_cuts"] >= 1
 
 
 def test_two_separate_pieces():

@@ -8,7 +8,10 @@ from its attachment (or from one end, for a part attached to nothing or to
 several parts), and the skeleton polyline is split Douglas-Peucker style
 at its farthest point from the chord while that point lies farther than
 ``bend_tol`` x the chord length. A 90-degree elbow (0.5) or a U (more) is
-split; a 60-degree arc (0.13) is not. See docs/decisions/decompose.md.
+split; a 60-degree arc (0.13) is not. Only tubes: each bin must be a ring
+about as wide as the part is thick, whose normals point every way (a band
+across a sheet faces one way: a strip of a draped torso is not cut). See
+docs/decisions/decompose.md.
 """
 
 from __future__ import annotations
@@ -146,6 +149,15 @@ def _bend_cuts(pg: PatchGraph, thick, idx: np.ndarray, d: np.ndarray, o: Decompo
     ring = np.median(np.sqrt(spread2 / cnt) / np.maximum(tb, 1e-300))
     if ring > o.bend_max_spread:
         return None
+    # ... and closed around it: a ring's normals point every way, so their
+    # area-weighted mean is short; a band across a sheet (a strip of a
+    # draped torso, half a limb cut along its length) faces one way
+    if o.bend_max_facing < 1:
+        an = np.stack(
+            [np.bincount(b, weights=wa * pg.normal[idx, i], minlength=nbins) for i in range(3)], 1
+        )
+        if np.median(np.linalg.norm(an, axis=1) / cnt) > o.bend_max_facing:
+            return None
     splits: list[int] = []
     _dp_splits(c, 0, nbins - 1, o.bend_tol, o.bend_min_bins, splits)
     if not splits:
