@@ -10,6 +10,7 @@ own step); a LOD is a node with one child node and mesh per box (one box: the
 LOD node itself). A mesh's primitives are one per material and vertex group,
 each its parts' strips joined by degenerate triangles (every piece at an even
 position: its winding kept); ``extras.parts`` lists ``[part, first, count]``.
+A vertex group may span boxes (each vertex in its box's frame).
 With ``colours`` the parts' colours are COLOR_0 (one material, a primitive per
 vertex group) and positions int16 in one box. The vertices of all LODs are one
 interleaved bufferView, an accessor set per vertex group (< 256 vertices: one
@@ -43,17 +44,18 @@ def baked_geometry(
     node per LOD); None: the parts' colours are their materials."""
     budgets = [t.budget for t in thumbs]
     geoms = [parts[p] for p in sorted(parts)]
-    groups, dequant = [], []
-    # with vertex colours a group costs its own primitive in every LOD as well
-    # (~190 B each) and its COLOR_0 accessor
+    bits = 16 if colours else 8
+    in_boxes = [geoms] if colours or not quantize else boxes(geoms)
+    box_of = {g.part: b for b, box in enumerate(in_boxes) for g in box}
+    dequant = [(*dequantization(np.concatenate([g.positions for g in box]), bits), bits)
+               if quantize else None for box in in_boxes]  # fmt: skip
+    # a vertex group may span boxes (each vertex in its box's frame: a primitive
+    # draws only its box's); with vertex colours a group costs its own primitive
+    # in every LOD as well (~190 B each) and its COLOR_0 accessor
     unit = (lambda p: p) if colours else material_of.get
     cost = GROUP_JSON + (100 + 190 * len(budgets) if colours else 0)
-    bits = 16 if colours else 8
-    for box in [geoms] if colours or not quantize else boxes(geoms):
-        groups.append(_vertex_groups(box, budgets, unit, cost))
-        where = np.concatenate([g.positions for g in box])
-        dequant.append((*dequantization(where, bits), bits) if quantize else None)
-    vertices = _vertex_accessors(gltf, blob, groups, dequant, colours)
+    groups = _vertex_groups(geoms, budgets, unit, cost)
+    vertices = _vertex_accessors(gltf, blob, groups, box_of, dequant, colours)
     return _lod_nodes(gltf, blob, thumbs, parts, vertices, material_of, dequant)
 
 
@@ -117,34 +119,33 @@ def _vertex_groups(parts: list[PartGeometry], budgets: list[int], unit_of, group
     return [sorted(g, key=lambda g: g.part) for g in groups if g]
 
 
-def _vertex_accessors(gltf: dict, blob: Blob, boxed: list, dequant: list, colours=None) -> dict:
+def _vertex_accessors(gltf, blob: Blob, groups: list, box_of: dict, dequant: list, colours=None):
     """One interleaved vertex bufferView; a POSITION + NORMAL (+ COLOR_0) accessor set per group.
 
-    ``boxed``: per box its vertex groups; ``dequant``: per box (translation,
-    scale, bits), or None (float32); ``colours``: part -> RGB for COLOR_0 (RGBA
-    uint8 normalized, alpha 1, 4 bytes a vertex). Returns part -> (box, attributes, first
-    vertex in its group, index componentType, index dtype).
+    ``groups``: lists of parts; ``box_of``: part -> its box; ``dequant``: per box
+    (translation, scale, bits), or None (float32); ``colours``: part -> RGB for
+    COLOR_0 (RGBA uint8 normalized, alpha 1, 4 bytes a vertex). Returns part ->
+    (box, attributes, first vertex in its group, index componentType, index dtype).
     """
-    order = [(b, group) for b, groups in enumerate(boxed) for group in groups]
-    if not order:
+    if not groups:
         return {}
+    order = [g for group in groups for g in group]
     quantize = dequant[0] is not None
-    normals = np.concatenate([g.normals for _, group in order for g in group])
+    normals = np.concatenate([g.normals for g in order])
     if quantize:
-        values = np.concatenate([quantize_positions(g.positions, *dequant[b])
-                                 for b, group in order for g in group])  # fmt: skip
+        values = np.concatenate([quantize_positions(g.positions, *dequant[box_of[g.part]])
+                                 for g in order])  # fmt: skip
         rows, stride, normal_offset = vertex_rows(values, unit_i8(normals))
         pos_type, nrm_type, nrm_norm = position_type(values), BYTE, {"normalized": True}
         gltf["extensionsUsed"] = gltf["extensionsRequired"] = ["KHR_mesh_quantization"]
     else:
-        values = np.concatenate([g.positions for _, group in order for g in group])
-        values = values.astype(np.float32)
+        values = np.concatenate([g.positions for g in order]).astype(np.float32)
         rows = np.concatenate([values, normals.astype(np.float32)], axis=1).view(np.uint8)
         stride, normal_offset = 24, 12
         pos_type, nrm_type, nrm_norm = FLOAT, FLOAT, {}
     if colours:
         rgb = [np.tile(np.round(np.asarray(colours[g.part]) * 255), (len(g.positions), 1))
-               for _, group in order for g in group]  # fmt: skip
+               for g in order]  # fmt: skip
         rgba = np.full((len(rows), 4), 255, np.uint8)  # RGBA: trimesh exports only VEC4 colours
         rgba[:, :3] = np.concatenate(rgb)
         rows, colour_offset = np.concatenate([rows, rgba], axis=1), stride
@@ -152,7 +153,7 @@ def _vertex_accessors(gltf: dict, blob: Blob, boxed: list, dequant: list, colour
     view = blob.add(np.ascontiguousarray(rows), ARRAY_BUFFER)
     blob.views[view]["byteStride"] = stride
     out, start = {}, 0
-    for b, group in order:
+    for group in groups:
         n = sum(len(g.positions) for g in group)
         v = values[start : start + n]
         lo, hi = v.min(axis=0).tolist(), v.max(axis=0).tolist()
@@ -171,7 +172,7 @@ def _vertex_accessors(gltf: dict, blob: Blob, boxed: list, dequant: list, colour
                                       "type": "VEC4"})  # fmt: skip
         first = 0
         for g in group:
-            out[g.part] = (b, attributes, first, *index_type(n))
+            out[g.part] = (box_of[g.part], attributes, first, *index_type(n))
             first += len(g.positions)
         start += n
     return out
