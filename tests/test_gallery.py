@@ -583,9 +583,9 @@ COMPARE_JS = """async ({b64, size, shots}) => {
 
 @pytest.fixture(scope="module")
 def compare_models(tmp_path_factory) -> list[Path]:
-    """The example figure and the table as glb.py writes them (one POSITION/NORMAL accessor
-    pair shared by every part and LOD, an index accessor per part), quantized and float32,
-    and the figure's instanced glb."""
+    """The example figure and the table as glb.py writes them (a mesh per LOD and box of
+    parts, joined strips per colour), quantized and float32, the figure's LOD 7 alone
+    (its colours per vertex, COLOR_0) and the figure's instanced glb."""
     from test_viewers import _table_obj
 
     from gltf_thumbs import example
@@ -602,9 +602,16 @@ def compare_models(tmp_path_factory) -> list[Path]:
             glb = d / f"{name}{'' if q else '_float'}.glb"
             convert(d / f"{name}.obj", glb, lods=(7, 20, 50), options=opts)
             out.append(glb)
+    # a LOD 7 file: its colours per vertex (COLOR_0 times the white material), int16
+    from gltf_thumbs.gltf.glb import read_glb
+    from gltf_thumbs.options import InstancedOptions
+
+    convert(d / "figure.obj", d / "figure_7.glb", lods=(7,))
+    prims = [p for m in read_glb(d / "figure_7.glb").gltf["meshes"] for p in m["primitives"]]
+    assert all("COLOR_0" in p["attributes"] for p in prims)
+    out.append(d / "figure_7.glb")
     # and the instanced figure (EXT_mesh_gpu_instancing: glview expands the instances)
     from gltf_thumbs.gltf.instanced import instanced_path
-    from gltf_thumbs.options import InstancedOptions
 
     opts = dataclasses.replace(Options(), instanced=InstancedOptions(enabled=True))
     convert(d / "figure.obj", d / "figure_i.glb", lods=(7, 20, 50), options=opts)
