@@ -5,7 +5,7 @@
 For surface samples of the source (area-uniform, seeded), the colour a
 viewer shows there (texture at the UV, vertex colour or material colour, in
 sRGB; gltf_thumbs.stages.colors.point_colors) against the colour of the
-thumbnail's nearest surface point (its part's baseColorFactor, in sRGB):
+thumbnail's nearest surface point (its part's colour as the renderer's reader reads it, in sRGB):
 mean CIE76 dE in L*a*b* per model and LOD, for `--colors source` and, as
 the baseline in the same run, `--colors parts` (the palette). Target (issue
 13): median dE <= 15 at LOD 20 over the coloured models.
@@ -25,8 +25,8 @@ from scipy.spatial import cKDTree
 
 from gltf_thumbs.options import Options, WriteOptions
 from gltf_thumbs.pipeline import convert
+from gltf_thumbs.renderer.model import load_model
 from gltf_thumbs.stages.colors import lab, linear_to_srgb, point_colors
-from gltf_thumbs.stages.geometry import strip_to_triangles
 from gltf_thumbs.stages.load import FORMATS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,31 +67,28 @@ def source_samples(path: Path, n: int, seed: int = 0):
 
 
 def thumbnail_delta_e(result, budget: int, points: np.ndarray, srgb: np.ndarray) -> float:
-    """Mean dE of the source samples against the LOD's nearest surface colour."""
-    from gltf_thumbs.gltf.container import unpack_glb
+    """Mean dE of the source samples against the LOD's nearest surface colour.
 
-    gltf, _ = unpack_glb(result.glb)
-    factor = {}  # part -> its material's colour (the part nodes name their part)
-    for node in gltf["nodes"]:
-        if "/part" in node.get("name", "") and "mesh" in node:
-            prim = gltf["meshes"][node["mesh"]]["primitives"][0]
-            pbr = gltf["materials"][prim["material"]]["pbrMetallicRoughness"]
-            factor[int(node["name"].rsplit("/part", 1)[1])] = pbr["baseColorFactor"][:3]
-    tris, owner = [], []
-    for part, positions, _, strip in result.geometry.lod(budget):
-        t = positions[strip_to_triangles(strip)]
-        tris.append(t)
-        owner.append(np.full(len(t), part))
+    The LOD is read back from the glb's bytes by the renderer's reader, so the
+    colours are the ones a viewer shows, whatever the layout (a material or
+    vertex colours per part).
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "t.glb"
+        path.write_bytes(result.glb)
+        model = load_model(path)
+    lod = next(x for x in model.lods if x.budget == budget)
+    tris = [p.positions[p.faces] for p in lod.parts]
+    color = np.concatenate([np.repeat(p.color[None, :3], len(p.faces), 0) for p in lod.parts])
     # the nearest surface point, to within a dense sample of the thumbnail's surface
-    tri = np.concatenate(tris)
+    tri = np.concatenate(tris).astype(np.float64)
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     rng = np.random.default_rng(1)
     pick = rng.choice(len(tri), 200_000, p=area / area.sum())
     bary = rng.dirichlet((1.0, 1.0, 1.0), len(pick))
     dense = np.einsum("kj,kjc->kc", bary, tri[pick])
     _, nearest = cKDTree(dense).query(points)
-    part = np.concatenate(owner)[pick[nearest]]
-    shown = linear_to_srgb(np.array([factor[p] for p in part]))
+    shown = linear_to_srgb(color[pick[nearest]])
     return float(np.linalg.norm(lab(shown) - lab(srgb), axis=1).mean())
 
 
