@@ -298,3 +298,16 @@ def test_presets_set_the_budget_rule():
     paper = with_preset(Options(), "paper")
     assert paper.approximate.strict_budget is True
     assert with_preset(paper, "default").approximate.strict_budget is False
+
+
+def test_a_slice_of_no_area_has_a_finite_error():
+    """A zero-radius slice (a gap, a flat face's edge) must not make the error
+    overflow float32, the type the descriptor stores it in."""
+    from gltf_thumbs.stages.approximate import _errors
+
+    r = np.array([[0.0, 0.0], [0.1, 0.2]])
+    c = np.zeros((2, 2))
+    r_hat = np.array([[0.05, 0.1], [0.1, 0.2]])
+    e = _errors(c, r, c, r_hat, 1.0, np.array([1 / 3, 1 / 3, 1 / 3]))
+    assert np.all(np.isfinite(e.astype(np.float32)))
+    assert e[0] > 1.0 > e[1] == 0.0  # still the worst slice by far

@@ -300,7 +300,10 @@ def _errors(c, r, c_hat, r_hat, diag: float, weights: np.ndarray, areas=None) ->
     """
     psi1 = np.abs(ellipse_perimeter(r) - ellipse_perimeter(r_hat)) / diag
     psi2 = 2 * np.pi * np.linalg.norm(c - c_hat, axis=-1) / diag
-    mean_r = np.sqrt(np.maximum(np.prod(r, axis=-1), 1e-300))
+    # a slice of no area (a gap, a flat face's edge) would divide by ~0: its
+    # mean radius counts as at least 1e-4 of the diagonal, so the error stays
+    # large but finite (it is stored as float32)
+    mean_r = np.maximum(np.sqrt(np.maximum(np.prod(r, axis=-1), 0.0)), 1e-4 * diag)
     if areas is None:
         psi3 = np.pi * np.abs(np.prod(r, axis=-1) - np.prod(r_hat, axis=-1)) / (diag * mean_r)
     else:
