@@ -21,16 +21,18 @@ from .patches import PatchGraph
 
 class _Greedy:
     """State of the first pass: per region, its area, area x mean log
-    thickness, neighbours {region: [boundary length, length x concavity]}
-    (one list shared by both ends), version (stale heap entries) and the
-    dearest merge inside it. Plain Python lists and dicts: about 700 patches
-    and 700 merges, where NumPy scalar indexing would cost more than the work.
+    thickness and the mean itself, neighbours {region: [boundary length,
+    length x concavity]} (one list shared by both ends), version (stale heap
+    entries) and the dearest merge inside it. Plain Python lists and dicts:
+    about 1300 patches and 1200 merges, where NumPy scalar indexing would
+    cost more than the work.
     """
 
     def __init__(self, pg: PatchGraph, thick: np.ndarray, total_area: float, o: DecomposeOptions):
         n = len(pg.area)
         self.area = pg.area.astype(float).tolist()
         self.tw = (pg.area * np.log(np.maximum(thick, 1e-300))).tolist()
+        self.mt = (np.asarray(self.tw) / np.asarray(self.area)).tolist()
         self.nbr = [dict() for _ in range(n)]
         for a, b, L, k in zip(
             pg.ea.tolist(), pg.eb.tolist(), pg.length.tolist(), (pg.length * pg.kappa).tolist()
@@ -42,17 +44,25 @@ class _Greedy:
         self.ver = [0] * n
         self.inner = [0.0] * n
         self.small = o.small_region * total_area
-        self.w_thick, self.power = o.w_thick, o.small_power
+        self.w_thick, self.power, self.stop = o.w_thick, o.small_power, o.merge_cost
 
     def merge(self, a: int, b: int, c: float, heap: list) -> None:
         """Merge region b into a (a merge of cost c); push a's new pairs with
-        their costs (``merge_patches``; written out here, not in a method:
-        this loop is most of the first pass's time)."""
-        nbr, ver, area, tw = self.nbr, self.ver, self.area, self.tw
-        self.inner[a] = max(self.inner[a], self.inner[b], c)
+        their costs, those at most ``merge_cost`` only (a dearer pair would
+        end the pass when popped, after every cheaper one: leaving it out
+        changes no merge). Written out, not in a method per pair: this loop
+        is most of the first pass's time."""
+        nbr, ver, area, tw, mt, inner = self.nbr, self.ver, self.area, self.tw, self.mt, self.inner
+        ia, ib = inner[a], inner[b]
+        if ib > ia:
+            ia = ib
+        inner[a] = c if c > ia else ia
         self.parent[b] = a
-        area[a] += area[b]
+        aa = area[a] + area[b]
+        area[a] = aa
         tw[a] += tw[b]
+        ma = tw[a] / aa
+        mt[a] = ma
         na = nbr[a]
         del na[b]
         for s_, e in nbr[b].items():
@@ -69,19 +79,22 @@ class _Greedy:
             del ns[b]
             ns[a] = e
         nbr[b] = {}
-        ver[a] += 1
+        va = ver[a] + 1
+        ver[a] = va
         ver[b] += 1
-        va, aa = ver[a], area[a]
-        ma = tw[a] / aa
-        small, w_thick, power = self.small, self.w_thick, self.power
+        small, w_thick, power, stop = self.small, self.w_thick, self.power, self.stop
         push = heapq.heappush
         for s_, (L, K) in na.items():
             # the same arithmetic as ``_first_costs`` (|x - y|, min symmetric)
             cc = K / L if L > 0 else 0.0
-            cc += w_thick * abs(ma - tw[s_] / area[s_])
-            sm = min(aa, area[s_]) / small
+            d = ma - mt[s_]
+            cc += w_thick * (d if d >= 0 else -d)
+            a_s = area[s_]
+            sm = (aa if aa < a_s else a_s) / small
             if sm < 1:
                 cc *= sm**power
+            if cc > stop:
+                continue
             if a < s_:
                 push(heap, (cc, a, s_, va, ver[s_]))
             else:
@@ -103,22 +116,22 @@ def merge_patches(pg: PatchGraph, thick: np.ndarray, total_area: float, o: Decom
     """
     st = _Greedy(pg, thick, total_area, o)
     nbr, ver, inner, area = st.nbr, st.ver, st.inner, st.area
-    adapt, stop = o.adaptive * total_area, o.merge_cost
-    heap = list(
-        zip(_first_costs(pg, st).tolist(), pg.ea.tolist(), pg.eb.tolist(), *[[0] * len(pg.ea)] * 2)
-    )
+    adapt = o.adaptive * total_area
+    c0 = _first_costs(pg, st)
+    x = c0 <= o.merge_cost  # the pairs dearer than that are never taken
+    n0 = int(x.sum())
+    heap = list(zip(c0[x].tolist(), pg.ea[x].tolist(), pg.eb[x].tolist(), [0] * n0, [0] * n0))
     heapq.heapify(heap)
+    pop, merge = heapq.heappop, st.merge
     while heap:
-        c, a, b, va, vb = heapq.heappop(heap)
+        c, a, b, va, vb = pop(heap)
         if ver[a] != va or ver[b] != vb:
             continue
-        if c > stop:
-            break
-        if adapt > 0 and c > min(inner[a] + adapt / area[a], inner[b] + adapt / area[b]):
+        if adapt > 0 and (c > inner[a] + adapt / area[a] or c > inner[b] + adapt / area[b]):
             continue
         if len(nbr[a]) < len(nbr[b]):
             a, b = b, a
-        st.merge(a, b, c, heap)
+        merge(a, b, c, heap)
     root = np.asarray(st.parent)
     while True:
         nxt = root[root]
@@ -131,9 +144,8 @@ def _first_costs(pg: PatchGraph, st: _Greedy) -> np.ndarray:
     """(q,) first-pass cost of every adjacent patch pair (``merge_patches``),
     at once; ``_Greedy.merge`` computes the same in Python floats."""
     L, K = pg.length, pg.length * pg.kappa
-    area, tw = np.asarray(st.area), np.asarray(st.tw)
+    area, mt = np.asarray(st.area), np.asarray(st.mt)
     c = np.where(L > 0, K / np.where(L > 0, L, 1.0), 0.0)
-    mt = tw / area
     c = c + st.w_thick * np.abs(mt[pg.ea] - mt[pg.eb])
     s = np.minimum(area[pg.ea], area[pg.eb]) / st.small
     return np.where(s < 1, c * s**st.power, c)
