@@ -19,7 +19,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 from ...options import DecomposeOptions
-from .prepare import Geo
+from .prepare import Geo, row_norm
 
 
 @dataclass(frozen=True)
@@ -79,7 +79,7 @@ def patches(g: Geo, n_patches: int) -> tuple[np.ndarray, np.ndarray]:
         _, firsts = np.unique(g.piece, return_index=True)
         seeds = np.concatenate([seeds, firsts[~have]])
     seeds = np.unique(seeds)
-    w = np.linalg.norm(g.centroid[g.fa] - g.centroid[g.fb], axis=1) + 1e-12 * g.diag
+    w = row_norm(g.centroid[g.fa] - g.centroid[g.fb]) + 1e-12 * g.diag
     graph = coo_matrix((w, (g.fa, g.fb)), shape=(k, k)).tocsr()
     _, _, src = dijkstra(
         graph, directed=False, indices=seeds, min_only=True, return_predecessors=True
