@@ -12,6 +12,7 @@ on). Each returns (p,) region of each patch. See docs/decisions/decompose.md.
 from __future__ import annotations
 
 import heapq
+from itertools import repeat
 
 import numpy as np
 
@@ -23,9 +24,14 @@ class _Greedy:
     """State of the first pass: per region, its area, area x mean log
     thickness and the mean itself, neighbours {region: [boundary length,
     length x concavity]} (one list shared by both ends), version (stale heap
-    entries) and the dearest merge inside it. Plain Python lists and dicts:
-    about 1300 patches and 1200 merges, where NumPy scalar indexing would
-    cost more than the work.
+    entries), the dearest merge inside it, and its own heap of the pairs it
+    pushed at its last merge (cost, lo, hi, version lo, version hi). The
+    pass's heap holds one entry per region, the top of its own heap: a
+    merge heapifies its region's pairs and pushes one entry, not one per
+    neighbour (a pair is valid while neither end has changed, so it has one
+    valid entry at most and the order of the valid ones is that of one heap
+    of all pairs). Plain Python lists and dicts: about 1300 patches and 1200
+    merges, where NumPy scalar indexing would cost more than the work.
     """
 
     def __init__(self, pg: PatchGraph, thick: np.ndarray, total_area: float, o: DecomposeOptions):
@@ -43,15 +49,16 @@ class _Greedy:
         self.parent = list(range(n))
         self.ver = [0] * n
         self.inner = [0.0] * n
+        self.own = [[] for _ in range(n)]  # pairs pushed by each region, a heap
         self.small = o.small_region * total_area
         self.w_thick, self.power, self.stop = o.w_thick, o.small_power, o.merge_cost
 
     def merge(self, a: int, b: int, c: float, heap: list) -> None:
-        """Merge region b into a (a merge of cost c); push a's new pairs with
-        their costs, those at most ``merge_cost`` only (a dearer pair would
-        end the pass when popped, after every cheaper one: leaving it out
-        changes no merge). Written out, not in a method per pair: this loop
-        is most of the first pass's time."""
+        """Merge region b into a (a merge of cost c); a's new pairs with their
+        costs become its own heap, those at most ``merge_cost`` only (a
+        dearer pair would end the pass when popped, after every cheaper one:
+        leaving it out changes no merge). Written out, not in a method per
+        pair: this loop is most of the first pass's time."""
         nbr, ver, area, tw, mt, inner = self.nbr, self.ver, self.area, self.tw, self.mt, self.inner
         ia, ib = inner[a], inner[b]
         if ib > ia:
@@ -83,7 +90,8 @@ class _Greedy:
         ver[a] = va
         ver[b] += 1
         small, w_thick, power, stop = self.small, self.w_thick, self.power, self.stop
-        push = heapq.heappush
+        own = []
+        add = own.append
         for s_, (L, K) in na.items():
             # the same arithmetic as ``_first_costs`` (|x - y|, min symmetric)
             cc = K / L if L > 0 else 0.0
@@ -96,9 +104,27 @@ class _Greedy:
             if cc > stop:
                 continue
             if a < s_:
-                push(heap, (cc, a, s_, va, ver[s_]))
+                add((cc, a, s_, va, ver[s_]))
             else:
-                push(heap, (cc, s_, a, ver[s_], va))
+                add((cc, s_, a, ver[s_], va))
+        self.own[b] = []
+        self.own[a] = own
+        if own:
+            heapq.heapify(own)
+            heapq.heappush(heap, own[0] + (a,))
+
+    def refresh(self, r: int, heap: list) -> None:
+        """Drop the top pair of region r's own heap (taken, refused or
+        stale) and the stale ones under it; push r's next pair."""
+        own, ver = self.own[r], self.ver
+        pop = heapq.heappop
+        pop(own)
+        while own:
+            _, lo, hi, vlo, vhi = own[0]
+            if ver[lo] == vlo and ver[hi] == vhi:
+                heapq.heappush(heap, own[0] + (r,))
+                return
+            pop(own)
 
 
 def merge_patches(pg: PatchGraph, thick: np.ndarray, total_area: float, o: DecomposeOptions):
@@ -119,15 +145,24 @@ def merge_patches(pg: PatchGraph, thick: np.ndarray, total_area: float, o: Decom
     adapt = o.adaptive * total_area
     c0 = _first_costs(pg, st)
     x = c0 <= o.merge_cost  # the pairs dearer than that are never taken
-    n0 = int(x.sum())
-    heap = list(zip(c0[x].tolist(), pg.ea[x].tolist(), pg.eb[x].tolist(), [0] * n0, [0] * n0))
+    for e in zip(c0[x].tolist(), pg.ea[x].tolist(), pg.eb[x].tolist(), repeat(0), repeat(0)):
+        st.own[e[1]].append(e)
+    heap = []
+    for r, own in enumerate(st.own):
+        if own:
+            heapq.heapify(own)
+            heap.append(own[0] + (r,))
     heapq.heapify(heap)
-    pop, merge = heapq.heappop, st.merge
+    pop, merge, refresh = heapq.heappop, st.merge, st.refresh
     while heap:
-        c, a, b, va, vb = pop(heap)
+        c, a, b, va, vb, r = pop(heap)
+        if ver[r] != (va if r == a else vb):
+            continue  # r changed: it has pushed a newer pair, or is merged
         if ver[a] != va or ver[b] != vb:
+            refresh(r, heap)
             continue
         if adapt > 0 and (c > inner[a] + adapt / area[a] or c > inner[b] + adapt / area[b]):
+            refresh(r, heap)
             continue
         if len(nbr[a]) < len(nbr[b]):
             a, b = b, a
