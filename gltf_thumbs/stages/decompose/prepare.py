@@ -136,7 +136,12 @@ def _merge_vertices(v: np.ndarray, lo: np.ndarray, diag: float):
     order: a shuffled file gives the same numbers."""
     q = np.round((v - lo) / (diag * 1e-9)).astype(np.int64)
     key = q[:, 0] * np.int64(0x9E3779B1) ^ q[:, 1] * np.int64(0x85EBCA77) ^ q[:, 2]
-    inv = np.unique(key, return_inverse=True)[1].ravel()
+    uk, inv = np.unique(key, return_inverse=True)
+    inv = inv.ravel()
+    if len(uk) == len(v):  # no coincident vertices (the lexsort: 8 ms on 15k)
+        vm = np.empty_like(v)
+        vm[inv] = v
+        return vm, inv
     o = np.lexsort((v[:, 2], v[:, 1], v[:, 0], inv))
     return v[o[np.r_[True, inv[o][1:] != inv[o][:-1]]]], inv
 
@@ -166,11 +171,17 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def row_norm(x: np.ndarray) -> np.ndarray:
-    """(n,) Euclidean length of each row of ``x`` (n, 3): the same sums as
-    ``np.linalg.norm(x, axis=1)`` (x0^2 + x1^2, then + x2^2), 4x faster."""
+def row_sq(x: np.ndarray) -> np.ndarray:
+    """(n,) squared length of each row of ``x`` (n, 3): the same sums as
+    ``np.linalg.norm(x, axis=1)`` makes (x0^2 + x1^2, then + x2^2)."""
     x0, x1, x2 = x[:, 0], x[:, 1], x[:, 2]
-    return np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    return x0 * x0 + x1 * x1 + x2 * x2
+
+
+def row_norm(x: np.ndarray) -> np.ndarray:
+    """(n,) Euclidean length of each row of ``x`` (n, 3), equal to
+    ``np.linalg.norm(x, axis=1)`` and 4x faster."""
+    return np.sqrt(row_sq(x))
 
 
 def _dual(faces: np.ndarray, vertices: np.ndarray):

@@ -12,15 +12,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from .prepare import Geo
+from .prepare import Geo, row_sq
 
 
 def longest_edge(g: Geo) -> np.ndarray:
     """(k,) length of each valid face's longest edge."""
-    t = g.vertices[g.faces]
-    d = t - t[:, [1, 2, 0]]
+    v, f = g.vertices, g.faces
+    v0, v1, v2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
     # squared lengths summed as np.linalg.norm does, one root per face
-    return np.sqrt((d[..., 0] ** 2 + d[..., 1] ** 2 + d[..., 2] ** 2).max(axis=1))
+    return np.sqrt(np.maximum(np.maximum(row_sq(v0 - v1), row_sq(v1 - v2)), row_sq(v2 - v0)))
 
 
 def refine(
