@@ -121,6 +121,10 @@ def test_settings_roundtrip_and_hash():
     assert batch.settings_hash(d) != batch.settings_hash(
         batch.settings_dict(Options(lods=(5, 10)), False)
     )
+    # a library converted under another descriptor layout is converted again
+    from gltf_thumbs.options import DESCRIPTOR_VERSION
+
+    assert d["descriptor"] == DESCRIPTOR_VERSION
 
 
 # ---- the incremental skip rule -----------------------------------------------------

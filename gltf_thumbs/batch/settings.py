@@ -15,11 +15,15 @@ import hashlib
 import json
 
 from .. import __version__
+from ..options import DESCRIPTOR_VERSION
 
 
 def settings_dict(options, render: bool) -> dict:
     return {
         "gltf_thumbs": __version__,
+        # a new descriptor layout makes the stored glbs unreadable by
+        # regenerate/relod: their models are converted again
+        "descriptor": DESCRIPTOR_VERSION,
         "options": dataclasses.asdict(options),
         "render": bool(render),
     }
