@@ -17,7 +17,7 @@ docs/decisions/decompose.md.
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ...options import DecomposeOptions
@@ -107,21 +107,29 @@ def _skeleton_distance(pg: PatchGraph, reg, w, r: int, idx: np.ndarray):
     loc = np.full(len(reg), -1)
     loc[idx] = np.arange(idx.size)
     inside = (ra == r) & (rb == r)
-    G = coo_matrix(
-        (w[inside], (loc[ea[inside]], loc[eb[inside]])), shape=(idx.size, idx.size)
-    ).tocsr()
+    G = _sym_csr(loc[ea[inside]], loc[eb[inside]], w[inside], idx.size)
     border = ((ra == r) ^ (rb == r)) & ((ra == r) | (rb == r))
     nb_regs = np.unique(np.where(ra[border] == r, rb[border], ra[border]))
     if nb_regs.size == 1:
         # a protrusion: distances from its attachment ring
         src = np.unique(np.where(ra[border] == r, ea[border], eb[border]))
-        d = dijkstra(G, directed=False, indices=loc[src], min_only=True)
+        d = dijkstra(G, indices=loc[src], min_only=True)
     else:
         # free or in a chain: from one end (double sweep)
-        d0 = dijkstra(G, directed=False, indices=0)
+        d0 = dijkstra(G, indices=0)
         d0[~np.isfinite(d0)] = -1
-        d = dijkstra(G, directed=False, indices=int(np.argmax(d0)))
+        d = dijkstra(G, indices=int(np.argmax(d0)))
     return d if np.isfinite(d).all() else None
+
+
+def _sym_csr(i: np.ndarray, j: np.ndarray, w: np.ndarray, n: int) -> csr_matrix:
+    """The (n, n) graph of the edges i - j (weights w) in both directions,
+    for a directed search: the same distances as an undirected one, without
+    the conversions (a quarter of this pass's time on 361)."""
+    r, c, d = np.r_[i, j], np.r_[j, i], np.r_[w, w]
+    o = np.argsort(r, kind="stable")
+    ptr = np.r_[0, np.cumsum(np.bincount(r, minlength=n))]
+    return csr_matrix((d[o], c[o], ptr), shape=(n, n))
 
 
 def _bend_cuts(pg: PatchGraph, thick, idx: np.ndarray, d: np.ndarray, o: DecomposeOptions):
