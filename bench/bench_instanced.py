@@ -27,6 +27,7 @@ import trimesh
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _quality_metrics as qm  # noqa: E402
+from bench_quality import psb_entries  # noqa: E402
 
 from gltf_thumbs.gltf.glb import glb_bytes  # noqa: E402
 from gltf_thumbs.gltf.instanced import instanced_glb_bytes  # noqa: E402
@@ -131,10 +132,7 @@ def main() -> None:
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "_out" / "instanced"))
     args = ap.parse_args()
     corpus = Path(args.corpus)
-    index = json.loads((corpus / "index.json").read_text())
-    entries = [e for e in index if e["path"].startswith("psb/") and e.get("human_segmentations")]
-    if args.models:
-        entries = [e for e in entries if Path(e["path"]).stem in set(args.models.split(","))]
+    entries = psb_entries(corpus, args.models)
     names = list(VARIANTS) if args.variants == "all" else args.variants.split(",")
     variants = {n: VARIANTS[n] for n in names}
     rows, t0 = [], time.perf_counter()

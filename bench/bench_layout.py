@@ -27,7 +27,7 @@ import trimesh
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _quality_metrics as qm  # noqa: E402
-from bench_quality import file_mesh  # noqa: E402
+from bench_quality import file_mesh, psb_entries  # noqa: E402
 
 from gltf_thumbs.gltf.container import unpack_glb  # noqa: E402
 from gltf_thumbs.gltf.glb import glb_bytes  # noqa: E402
@@ -73,10 +73,7 @@ def main() -> None:
     ap.add_argument("--json", default="", help="also write the rows here")
     args = ap.parse_args()
     corpus = Path(args.corpus)
-    index = json.loads((corpus / "index.json").read_text())
-    entries = [e for e in index if e["path"].startswith("psb/") and e.get("human_segmentations")]
-    if args.models:
-        entries = [e for e in entries if Path(e["path"]).stem in set(args.models.split(","))]
+    entries = psb_entries(corpus, args.models)
     options = Options()
     options = replace(options, geometry=replace(options.geometry, **overrides(args.geometry)))
     rows = [run_model(corpus / e["path"], options) for e in entries]

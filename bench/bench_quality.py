@@ -326,6 +326,17 @@ def picture_sheet(worst: list[str], masks: dict, rows: list[dict], path: Path) -
     plt.close(fig)
 
 
+def psb_entries(corpus: Path, models: str = "") -> list[dict]:
+    """The corpus index's psb/ models with human segmentations; ``models``:
+    comma-separated ids to keep (all when empty)."""
+    index = json.loads((corpus / "index.json").read_text())
+    entries = [e for e in index if e["path"].startswith("psb/") and e.get("human_segmentations")]
+    if models:
+        wanted = set(models.split(","))
+        entries = [e for e in entries if Path(e["path"]).stem in wanted]
+    return entries
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--corpus", default="../shared/corpus")
@@ -342,11 +353,7 @@ def main() -> None:
         _quality_real.run(corpus, OUT)
     if args.only_real:
         return
-    index = json.loads((corpus / "index.json").read_text())
-    entries = [e for e in index if e["path"].startswith("psb/") and e.get("human_segmentations")]
-    if args.models:
-        wanted = set(args.models.split(","))
-        entries = [e for e in entries if Path(e["path"]).stem in wanted]
+    entries = psb_entries(corpus, args.models)
     coacd_set = set(filter(None, args.coacd.split(",")))
     OUT.mkdir(parents=True, exist_ok=True)
     rows, all_masks = [], {}
