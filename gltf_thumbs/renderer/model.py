@@ -270,11 +270,9 @@ def _part(
         nrm = nrm @ np.linalg.inv(world[:3, :3])  # inverse transpose, row vectors
         nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
         normals = nrm.astype(np.float32)
-    if idx is not None:
-        pass
-    elif prim.get("indices") is not None:
+    if idx is None and prim.get("indices") is not None:
         idx = reader.read(prim["indices"]).astype(np.uint32).reshape(-1)
-    else:
+    elif idx is None:
         idx = np.arange(len(pos), dtype=np.uint32)
     faces = triangles(idx, prim.get("mode", 4))
     if len(faces) and faces.max() >= len(pos):
@@ -293,8 +291,8 @@ def _part(
         pbr = gltf["materials"][prim["material"]].get("pbrMetallicRoughness") or {}
         if "baseColorFactor" in pbr:
             color = np.asarray(pbr["baseColorFactor"], np.float32)
-    if idx is not None and "COLOR_0" in attrs and len(faces):
-        # a part of our baked files (extras.parts) coloured per vertex: one colour a part
+    if "COLOR_0" in attrs and len(faces):
+        # vertex colours (our baked files colour a part per vertex): one colour a part
         rgb = reader.read(attrs["COLOR_0"])[used][:, :3]
         color = color * np.append(rgb.mean(axis=0), 1).astype(np.float32)
     return RenderPart(name, pos.astype(np.float32), normals, faces, color)
