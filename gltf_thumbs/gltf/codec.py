@@ -28,6 +28,7 @@ import numpy as np
 from ..options import DESCRIPTOR_VERSION, EXTRAS_KEY
 from ..types import DCylinder, Part, PartsDescriptor, Thumbnail
 from .container import BufferBuilder as Blob
+from .rotation import quaternion, rotation_matrix
 
 SLICE_COLUMNS = ["cy", "cz", "rw", "rh"]
 # per part, int16: rotation (the smallest three of its quaternion), translation
@@ -55,33 +56,6 @@ def _frame_unit(bounds) -> tuple[np.ndarray, float]:
     return (b[0] + b[1]) / 2, 2 * (diag if diag > 0 else 1.0) / FRAME_STEPS
 
 
-def _quaternion(m: np.ndarray) -> np.ndarray:
-    """Unit quaternion (x, y, z, w) of the rotation matrix ``m`` (Shepperd's method)."""
-    tr = np.trace(m)
-    i = int(np.argmax([m[0, 0], m[1, 1], m[2, 2], tr]))
-    if i == 3:
-        w = np.sqrt(1 + tr) / 2
-        q = [(m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w),
-             (m[1, 0] - m[0, 1]) / (4 * w), w]  # fmt: skip
-    else:
-        j, k = (i + 1) % 3, (i + 2) % 3
-        v = np.sqrt(max(1 + m[i, i] - m[j, j] - m[k, k], 1e-300)) / 2
-        q = [0.0, 0.0, 0.0, (m[k, j] - m[j, k]) / (4 * v)]
-        q[i], q[j], q[k] = v, (m[j, i] + m[i, j]) / (4 * v), (m[k, i] + m[i, k]) / (4 * v)
-    q = np.asarray(q)
-    return q / np.linalg.norm(q)
-
-
-def _rotation_of(q: np.ndarray) -> np.ndarray:
-    """The rotation matrix of the unit quaternion (x, y, z, w)."""
-    x, y, z, w = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])  # fmt: skip
-
-
 def _encode_rotation(m: np.ndarray) -> tuple[int, np.ndarray]:
     """(index of the largest component, the other three as int16 steps) of ``m``'s quaternion.
 
@@ -89,7 +63,7 @@ def _encode_rotation(m: np.ndarray) -> tuple[int, np.ndarray]:
     others is well conditioned) and made positive; decoding and encoding again
     gives the same numbers (the stored three come back within 1e-11 of a step).
     """
-    q = _quaternion(m)
+    q = quaternion(m)
     i = int(np.argmax(np.abs(q)))
     q = q if q[i] >= 0 else -q
     return i, np.round(np.delete(q, i) * FRAME_STEPS).astype(np.int64)
@@ -98,7 +72,7 @@ def _encode_rotation(m: np.ndarray) -> tuple[int, np.ndarray]:
 def _decode_rotation(i: int, three: np.ndarray) -> np.ndarray:
     rest = np.asarray(three, np.float64) / FRAME_STEPS
     q = np.insert(rest, i, np.sqrt(max(0.0, 1 - float(rest @ rest))))
-    return _rotation_of(q / np.linalg.norm(q))
+    return rotation_matrix(q / np.linalg.norm(q))
 
 
 SLICE_STEPS = 255  # uint8 slices: value = min + q / steps * (max - min), steps <= 255

@@ -18,6 +18,8 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..gltf.rotation import rotation_matrix
+
 EXTENSION = "EXT_mesh_gpu_instancing"
 
 
@@ -38,12 +40,7 @@ def instance_transforms(node: dict, read) -> tuple[np.ndarray, np.ndarray] | Non
     q = attrs.get("ROTATION", np.tile([0.0, 0, 0, 1], (n, 1))).reshape(n, 4)
     s = attrs.get("SCALE", np.ones((n, 3))).reshape(n, 3)
     q = q / np.maximum(np.linalg.norm(q, axis=1, keepdims=True), 1e-12)
-    x, y, z, w = q.T
-    r = np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-    ], 1)  # fmt: skip
+    r = rotation_matrix(q)
     m = np.tile(np.eye(4), (n, 1, 1))
     m[:, :3, :3] = r * s[:, None, :]
     m[:, :3, 3] = t
