@@ -75,15 +75,16 @@ def split_bent(
     # body came out in strips); a lone region (a snake, a bent pipe) is cut
     vol = np.bincount(reg, weights=area * thick, minlength=n_reg)
     body = int(np.argmax(vol)) if n_reg > 1 else -1
+    todo = []
     for r in range(n_reg):
         idx = np.flatnonzero(reg == r)
-        if (
+        if not (
             r == body
             or idx.size < 2 * o.bend_min_bins
             or area[idx].sum() < 2 * o.min_part_area * total_area
         ):
-            continue
-        d = _skeleton_distance(pg, reg, w, r, idx)
+            todo.append((r, idx))
+    for (_, idx), d in zip(todo, _skeleton_distances(pg, reg, w, todo)):
         if d is None:
             continue  # disconnected region: leave it to the component split
         cut = _bend_cuts(pg, thick, idx, d, o)
@@ -98,37 +99,56 @@ def split_bent(
     return out, cuts
 
 
-def _skeleton_distance(pg: PatchGraph, reg, w, r: int, idx: np.ndarray):
-    """(len(idx),) geodesic distance over region ``r``'s patches ``idx``:
-    from its attachment ring when it touches one other region, else from
-    one end (double sweep); None when the region is disconnected."""
+def _skeleton_distances(pg: PatchGraph, reg, w, todo: list) -> list:
+    """For each (r, idx) of ``todo``, the (len(idx),) geodesic distance over
+    region r's patches idx: from its attachment ring when it touches one
+    other region, else from one end (double sweep: from its first patch,
+    then from the farthest); None when the region is disconnected.
+
+    The regions' graphs are disjoint, so all of them are searched at once
+    (two multi-source searches over their union, not two per region): the
+    same distances, which do not depend on the order of the search."""
+    if not todo:
+        return []
     ea, eb = pg.ea, pg.eb
     ra, rb = reg[ea], reg[eb]
-    loc = np.full(len(reg), -1)
-    loc[idx] = np.arange(idx.size)
-    inside = (ra == r) & (rb == r)
-    G = _sym_csr(loc[ea[inside]], loc[eb[inside]], w[inside], idx.size)
-    border = ((ra == r) ^ (rb == r)) & ((ra == r) | (rb == r))
-    nb_regs = np.unique(np.where(ra[border] == r, rb[border], ra[border]))
-    if nb_regs.size == 1:
-        # a protrusion: distances from its attachment ring
-        src = np.unique(np.where(ra[border] == r, ea[border], eb[border]))
-        d = dijkstra(G, indices=loc[src], min_only=True)
-    else:
-        # free or in a chain: from one end (double sweep)
-        d0 = dijkstra(G, indices=0)
-        d0[~np.isfinite(d0)] = -1
-        d = dijkstra(G, indices=int(np.argmax(d0)))
-    return d if np.isfinite(d).all() else None
+    n_reg = int(reg.max()) + 1
+    want = np.zeros(n_reg, bool)
+    want[[r for r, _ in todo]] = True
+    inside = (ra == rb) & want[ra]
+    G = _sym_csr(ea[inside], eb[inside], w[inside], len(reg))
+    # the regions each region touches, and its patches on those borders
+    x = ra != rb
+    own = np.concatenate((ra[x], rb[x]))
+    other = np.concatenate((rb[x], ra[x]))
+    rim = np.concatenate((ea[x], eb[x]))
+    pairs = np.unique(own * n_reg + other)
+    limb = np.bincount(pairs // n_reg, minlength=n_reg) == 1
+    starts = [idx[:1] for r, idx in todo if not limb[r]]
+    src = np.concatenate([rim[limb[own] & want[own]]] + starts)
+    d0 = dijkstra(G, indices=src, min_only=True)
+    far = []
+    for r, idx in todo:
+        if not limb[r]:
+            di = d0[idx]
+            di[~np.isfinite(di)] = -1
+            far.append(idx[int(np.argmax(di))])
+    d1 = dijkstra(G, indices=far, min_only=True) if far else d0
+    out = []
+    for r, idx in todo:
+        d = (d0 if limb[r] else d1)[idx]
+        out.append(d if np.isfinite(d).all() else None)
+    return out
 
 
 def _sym_csr(i: np.ndarray, j: np.ndarray, w: np.ndarray, n: int) -> csr_matrix:
     """The (n, n) graph of the edges i - j (weights w) in both directions,
     for a directed search: the same distances as an undirected one, without
     the conversions (a quarter of this pass's time on 361)."""
-    r, c, d = np.r_[i, j], np.r_[j, i], np.r_[w, w]
+    r, c, d = np.concatenate((i, j)), np.concatenate((j, i)), np.concatenate((w, w))
     o = np.argsort(r, kind="stable")
-    ptr = np.r_[0, np.cumsum(np.bincount(r, minlength=n))]
+    ptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(r, minlength=n), out=ptr[1:])
     return csr_matrix((d[o], c[o], ptr), shape=(n, n))
 
 

@@ -90,17 +90,20 @@ class _Greedy:
         ver[a] = va
         ver[b] += 1
         small, w_thick, power, stop = self.small, self.w_thick, self.power, self.stop
+        linear = power == 1.0  # x ** 1.0 is x
         own = []
         add = own.append
         for s_, (L, K) in na.items():
-            # the same arithmetic as ``_first_costs`` (|x - y|, min symmetric)
+            # the same arithmetic as ``_first_costs`` (|x - y|, min symmetric;
+            # m < small exactly where m / small < 1)
             cc = K / L if L > 0 else 0.0
             d = ma - mt[s_]
             cc += w_thick * (d if d >= 0 else -d)
-            a_s = area[s_]
-            sm = (aa if aa < a_s else a_s) / small
-            if sm < 1:
-                cc *= sm**power
+            m = area[s_]
+            if aa < m:
+                m = aa
+            if m < small:
+                cc *= m / small if linear else (m / small) ** power
             if cc > stop:
                 continue
             if a < s_:
@@ -186,6 +189,25 @@ def _first_costs(pg: PatchGraph, st: _Greedy) -> np.ndarray:
     return np.where(s < 1, c * s**st.power, c)
 
 
+def unique_inverse(key: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(key, return_inverse=True)`` for keys in 0..n-1, the same
+    arrays; by a table instead of a sort when n is small."""
+    if n > 1 << 16:
+        uk, inv = np.unique(key, return_inverse=True)
+        return uk, inv.ravel()
+    have = np.zeros(n, bool)
+    have[key] = True
+    return np.flatnonzero(have), (np.cumsum(have) - 1)[key]
+
+
+def _join(reg: np.ndarray, i: int, j: int) -> np.ndarray:
+    """Region j merged into i < j, regions numbered 0..R-1 again: what
+    ``np.unique(..., return_inverse=True)`` makes of it, without the sort."""
+    reg[reg == j] = i
+    reg -= reg > j
+    return reg
+
+
 def pair_stats(pg: PatchGraph, reg: np.ndarray):
     """Adjacent region pairs (i < j) with boundary length and concavity sums."""
     R = int(reg.max()) + 1
@@ -194,7 +216,7 @@ def pair_stats(pg: PatchGraph, reg: np.ndarray):
     L = pg.length[x]
     perim = np.bincount(a[x], weights=L, minlength=R) + np.bincount(b[x], weights=L, minlength=R)
     key = np.minimum(a[x], b[x]) * R + np.maximum(a[x], b[x])
-    uk, inv = np.unique(key, return_inverse=True)
+    uk, inv = unique_inverse(key, R * R)
     Lp = np.bincount(inv, weights=L)
     Kp = np.bincount(inv, weights=(pg.length * pg.kappa)[x])
     return uk // R, uk % R, Lp, Kp, perim
@@ -252,8 +274,7 @@ def merge_parts(
         k = int(np.argmax(score))
         if score[k] <= 0:
             return reg
-        reg[reg == j[k]] = i[k]
-        reg = np.unique(reg, return_inverse=True)[1].ravel()
+        reg = _join(reg, int(i[k]), int(j[k]))
 
 
 def merge_tubes(
@@ -296,7 +317,7 @@ def merge_tubes(
         # thickness on the lo side and on the hi side of each boundary edge
         t_lo = np.where(a[x] == lo, lt[ea[x]], lt[eb[x]])
         t_hi = np.where(a[x] == lo, lt[eb[x]], lt[ea[x]])
-        uk, inv = np.unique(lo * R + hi, return_inverse=True)
+        uk, inv = unique_inverse(lo * R + hi, R * R)
         w = L[x]
         Lp = np.bincount(inv, weights=w)
         conc = np.bincount(inv, weights=(w * pg.kappa[x])) / np.maximum(Lp, 1e-300)
@@ -307,5 +328,4 @@ def merge_tubes(
             return reg
         k = int(np.flatnonzero(ok)[np.argmin(conc[ok])])
         i, j = int(uk[k] // R), int(uk[k] % R)
-        reg[reg == j] = i
-        reg = np.unique(reg, return_inverse=True)[1].ravel()
+        reg = _join(reg, i, j)

@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from ...errors import InputError
@@ -35,6 +35,9 @@ class Geo:
     centroid   : (k, 3) float64 face centroids
     fa, fb     : (e,) int64 dual edges (faces sharing a mesh edge)
     elen       : (e,) float64 length of the shared mesh edge
+    csr_order  : (e,) int64 the dual edges by fa, then fb (the order of
+                 their CSR matrix, ``dual_graph``), or None when two faces
+                 share more than one edge
     piece      : (k,) int32 connected piece of each face
     n_pieces   : number of pieces
     diag       : bounding-box diagonal of the input vertices
@@ -54,6 +57,7 @@ class Geo:
     n_pieces: int
     diag: float
     total_area: float
+    csr_order: np.ndarray | None = None
 
 
 def _check(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
@@ -75,13 +79,15 @@ def _check(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
 def prepare(mesh: Mesh) -> Geo:
     """Validate and clean ``mesh`` (raises InputError with a one-line reason)."""
     v, f = _check(mesh)
-    lo, hi = v.min(axis=0), v.max(axis=0)
+    # per column (a reduction over axis 0 of (n, 3) is 10x slower)
+    lo = np.array([v[:, i].min() for i in range(3)])
+    hi = np.array([v[:, i].max() for i in range(3)])
     diag = float(np.linalg.norm(hi - lo))
     if not diag > 0:
         raise InputError(mesh.source, "mesh has zero extent")
     vm, inv = _merge_vertices(v, lo, diag)
     fm = inv[f]
-    tri = vm[fm]
+    tri = np.take(vm, fm, axis=0)  # (rows gathered by np.take: 5x faster than vm[fm])
     cr = _cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     dbl = row_norm(cr)
     ok = (
@@ -96,19 +102,22 @@ def prepare(mesh: Mesh) -> Geo:
     # indices, which follow the positions): every later sum runs in the same
     # order whatever the order of the file, so its rounding does too
     keep = _canonical_order(fm, np.flatnonzero(ok), len(vm))
-    faces, area = fm[keep], dbl[keep] / 2
-    normal = cr[keep] / dbl[keep, None]
-    tk = tri[keep]  # (the centroid: the sum mean(axis=1) makes, divided by 3)
+    faces, area = np.take(fm, keep, axis=0), dbl[keep] / 2
+    normal = np.take(cr, keep, axis=0) / dbl[keep, None]
+    tk = np.take(tri, keep, axis=0)  # (the centroid: the sum mean(axis=1) makes, / 3)
     fa, fb, agree, elen = _dual(faces, vm)
     k = len(faces)
-    adj = coo_matrix((np.ones(len(fa)), (fa, fb)), shape=(k, k))
+    # the dual graph's CSR once, its data the dual edge numbers (+1): their
+    # order in it, for ``dual_graph``
+    adj = coo_matrix((np.arange(1.0, len(fa) + 1), (fa, fb)), shape=(k, k)).tocsr()
     n_pieces, piece = connected_components(adj, directed=False)
+    csr_order = adj.data.astype(np.int64) - 1 if adj.nnz == len(fa) else None
     if not agree.all():
         normal[_odd_winding(k, fa, fb, agree, piece)] *= -1
     # orient each closed piece outward (signed volume); flips normals only
     # (from the normals, which may have been flipped: cross(v1, v2) . v0
     # equals twice the area times n . v0)
-    vol6 = 2 * area * np.einsum("ij,ij->i", normal, vm[faces[:, 0]])
+    vol6 = 2 * area * np.einsum("ij,ij->i", normal, np.take(vm, faces[:, 0], axis=0))
     pv = np.bincount(piece, weights=vol6, minlength=n_pieces)
     normal[pv[piece] < 0] *= -1
     return Geo(
@@ -125,7 +134,22 @@ def prepare(mesh: Mesh) -> Geo:
         n_pieces=int(n_pieces),
         diag=diag,
         total_area=float(area.sum()),
+        csr_order=csr_order,
     )
+
+
+def dual_graph(g: Geo, data: np.ndarray, mask: np.ndarray | None = None) -> csr_matrix:
+    """(k, k) CSR matrix of the dual edges fa -> fb (``mask``: only those)
+    with ``data`` (e,): ``coo_matrix((data, (fa, fb))).tocsr()``, the same
+    arrays, from ``g.csr_order`` without the conversion."""
+    k = len(g.faces)
+    if g.csr_order is None:
+        m = slice(None) if mask is None else mask
+        return coo_matrix((data[m], (g.fa[m], g.fb[m])), shape=(k, k)).tocsr()
+    o = g.csr_order if mask is None else g.csr_order[mask[g.csr_order]]
+    ptr = np.zeros(k + 1, np.int32)
+    np.cumsum(np.bincount(g.fa[o], minlength=k), out=ptr[1:])
+    return csr_matrix((data[o], g.fb[o].astype(np.int32), ptr), shape=(k, k))
 
 
 def _merge_vertices(v: np.ndarray, lo: np.ndarray, diag: float):
@@ -151,15 +175,23 @@ def _canonical_order(fm: np.ndarray, keep: np.ndarray, nv: int) -> np.ndarray:
     sorted vertex numbers, then by its vertices as stored (a face repeated
     with another winding). One int64 key when it fits (a 6-key lexsort
     costs 20 ms on 30k faces), the lexsort where the key ties or overflows."""
-    f = fm[keep]
-    fs = np.sort(f, axis=1)
+    f = np.take(fm, keep, axis=0)
+    lo, hi = np.minimum(f[:, 0], f[:, 1]), np.maximum(f[:, 0], f[:, 1])
+    t = np.maximum(lo, f[:, 2])  # the row sorted (np.sort(axis=1) is 4x slower)
+    s0, s1, s2 = np.minimum(lo, f[:, 2]), np.minimum(hi, t), np.maximum(hi, t)
     if nv < 2_000_000:
-        key = (fs[:, 0] * nv + fs[:, 1]) * nv + fs[:, 2]
-        o = np.argsort(key, kind="stable")
+        key = (s0 * nv + s1) * nv + s2
+        bits = max(len(f) - 1, 1).bit_length()
+        if len(f) and int(key.max()).bit_length() + bits <= 62:
+            # key and position in one int64: a plain sort, 3x faster than
+            # the stable argsort, and the same order
+            o = np.sort(key << bits | np.arange(len(f))) & ((1 << bits) - 1)
+        else:
+            o = np.argsort(key, kind="stable")
         ks = key[o]
         if not (ks[1:] == ks[:-1]).any():
             return keep[o]
-    return keep[np.lexsort((f[:, 2], f[:, 1], f[:, 0], fs[:, 2], fs[:, 1], fs[:, 0]))]
+    return keep[np.lexsort((f[:, 2], f[:, 1], f[:, 0], s2, s1, s0))]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -188,24 +220,23 @@ def _dual(faces: np.ndarray, vertices: np.ndarray):
     """Dual edges between faces sharing a mesh edge: (fa (e,), fb (e,),
     agree (e,) bool: the two faces wind the same way, elen (e,))."""
     nv = len(vertices)
-    u, w = faces.ravel(), faces[:, [1, 2, 0]].ravel()  # edge 3f+i: corner i to i+1
-    e = np.stack([np.minimum(u, w), np.maximum(u, w)], axis=1)
-    key = e[:, 0] * nv + e[:, 1]
+    u, w = faces.ravel(), np.take(faces, [1, 2, 0], axis=1).ravel()  # edge 3f+i: i to i+1
+    key = np.minimum(u, w) * nv + np.maximum(u, w)
     order = np.argsort(key)
     ks = key[order]
     same = ks[1:] == ks[:-1]
-    fid = order // 3
-    fa, fb = fid[:-1][same], fid[1:][same]
     h1, h2 = order[:-1][same], order[1:][same]
-    ev = e[h1]
+    fa, fb = h1 // 3, h2 // 3
     sel = fa != fb
-    ev = ev[sel]
+    if not sel.all():
+        h1, h2, fa, fb = h1[sel], h2[sel], fa[sel], fb[sel]
     # two faces agree on their winding when they run their shared edge in
     # opposite directions
     fwd = u < w
-    agree = fwd[h1[sel]] != fwd[h2[sel]]
-    elen = row_norm(vertices[ev[:, 0]] - vertices[ev[:, 1]])
-    return fa[sel], fb[sel], agree, elen
+    agree = fwd[h1] != fwd[h2]
+    # (u - w or w - u: the same squares)
+    elen = row_norm(np.take(vertices, u[h1], axis=0) - np.take(vertices, w[h1], axis=0))
+    return fa, fb, agree, elen
 
 
 def _odd_winding(k, fa, fb, agree, piece) -> np.ndarray:
