@@ -132,11 +132,7 @@ def main(argv=None) -> int:
     if args.only:
         want = set(args.only.split(","))
         entries = [e for e in entries if e["category"] in want or Path(e["path"]).stem in want]
-    kw = {}
-    for s in args.set:
-        k, v = s.split("=", 1)
-        default = getattr(DecomposeOptions(), k)
-        kw[k] = type(default)(v) if not isinstance(default, bool) else v.lower() in ("1", "true")
+    kw = parse_variant(",".join(args.set))[1]  # tuples as a;b;c
     opts = DecomposeOptions(**kw)
     if args.joint is not None:
         joint_table(entries, corpus, kw, [parse_variant(v) for v in args.joint if v])

@@ -66,6 +66,8 @@ SURFACE_KEYS = (
     "dilate_steps",
     "smooth_steps",
     "convex_weight",
+    "conc_scale",
+    "conc_scale_first",
 )
 FIRST_KEYS = SURFACE_KEYS + ("w_thick", "small_region", "small_power", "merge_cost", "adaptive")
 SHIFTS = [-2.0, -1.5, -1.0, -0.75, -0.5, -0.25, 0.0, 0.25]

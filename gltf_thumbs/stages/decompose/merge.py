@@ -218,7 +218,8 @@ def pair_stats(pg: PatchGraph, reg: np.ndarray):
     key = np.minimum(a[x], b[x]) * R + np.maximum(a[x], b[x])
     uk, inv = unique_inverse(key, R * R)
     Lp = np.bincount(inv, weights=L)
-    Kp = np.bincount(inv, weights=(pg.length * pg.kappa)[x])
+    kappa = pg.kappa if pg.kappa2 is None else pg.kappa2
+    Kp = np.bincount(inv, weights=(pg.length * kappa)[x])
     return uk // R, uk % R, Lp, Kp, perim
 
 
@@ -252,7 +253,8 @@ def merge_parts(
     Features of a pair (P the smaller region, B the larger):
       neck  = boundary length / sqrt(area of P): small for a limb, whose
               boundary is one short loop, large for a split flat face;
-      conc  = mean concavity along the boundary (minima rule);
+      conc  = mean concavity along the boundary (minima rule; at the
+              scale of parts where ``conc_scale`` is on: ``pg.kappa2``);
       share = the fraction of P's perimeter that borders B;
       dthick = |mean log thickness of P - of B| (needs ``thick``);
       size  = log of P's share of the total area.

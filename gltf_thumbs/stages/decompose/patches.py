@@ -19,6 +19,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 
 from ...options import DecomposeOptions
 from .prepare import Geo, dual_graph, row_norm
+from .smoothed import smoothed_patches
 
 
 @dataclass(frozen=True)
@@ -32,6 +33,8 @@ class PatchGraph:
     length   : (q,) float64 length of their shared boundary
     kappa    : (q,) float64 concavity across it (``concavity`` of the
                patch normals and centroids)
+    kappa2   : (q,) float64 the concavity the second pass uses, or None
+               (then ``kappa``): on ``smoothed_patches`` (opt-in)
     """
 
     area: np.ndarray
@@ -41,6 +44,7 @@ class PatchGraph:
     eb: np.ndarray
     length: np.ndarray
     kappa: np.ndarray
+    kappa2: np.ndarray | None = None
 
 
 def concavity(na, nb, ca, cb, convex_weight: float = 0.0) -> np.ndarray:
@@ -211,4 +215,12 @@ def patch_graph(g: Geo, patch: np.ndarray, o: DecomposeOptions) -> PatchGraph:
     ea, eb = uk // npch, uk % npch
     t = np.take
     kappa = concavity(t(nrm, ea, 0), t(nrm, eb, 0), t(cen, ea, 0), t(cen, eb, 0), o.convex_weight)
-    return PatchGraph(area=area, normal=nrm, centroid=cen, ea=ea, eb=eb, length=L, kappa=kappa)
+    k2 = None
+    if o.conc_scale > 0:
+        n2, c2 = smoothed_patches(g, patch, o.conc_scale, o.n_patches)
+        k2 = concavity(n2[ea], n2[eb], c2[ea], c2[eb], o.convex_weight)
+        if o.conc_scale_first:  # both passes
+            kappa, k2 = k2, None
+    return PatchGraph(
+        area=area, normal=nrm, centroid=cen, ea=ea, eb=eb, length=L, kappa=kappa, kappa2=k2
+    )
