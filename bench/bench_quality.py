@@ -11,7 +11,12 @@ segment and the share of segments under 0.02 ("parts kept"), and the bytes
 of the LOD's own glb (``--split``). The same for: the paper preset, QEM and
 gltfpack at our triangle count and at our byte size (and at the bytes of
 the instanced --split file, ``ours-instanced``), CoACD (a subset: about
-13 s a run), one box and one cylinder per part. Alternatives' runs are cached
+13 s a run), one box and one cylinder per part; and ``ceiling``, the finest
+assembly the parts descriptor allows (the approximation run until no
+d-cylinder can be cut, ``CEILING`` d-cylinders at most), whose IoU bounds what any budget of
+d-cylinders of this descriptor can reach: the column "ceiling beats" of a
+competitor's row is the share of models where even it is better, the most
+the "we beat" column could become. Alternatives' runs are cached
 under bench/_out/quality/cache (gltfpack, CoACD); delete it to rerun them.
 
 Writes bench/_out/quality/{table.md, results.json, fidelity_vs_bytes.png,
@@ -42,10 +47,12 @@ from gltf_thumbs.gltf.instanced import instanced_glb_bytes  # noqa: E402
 from gltf_thumbs.options import Options, with_preset  # noqa: E402
 from gltf_thumbs.pipeline import convert  # noqa: E402
 from gltf_thumbs.renderer import load_model  # noqa: E402
-from gltf_thumbs.stages.geometry import strip_to_triangles  # noqa: E402
+from gltf_thumbs.stages.approximate import approximate  # noqa: E402
+from gltf_thumbs.stages.geometry import build_geometry, strip_to_triangles  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "_out" / "quality"
 LODS = (7, 20, 50)
+CEILING = 1000  # d-cylinders: more than min_slices lets any model be cut into
 ALTS = [
     "ours-instanced",
     "qem@inst-bytes",
@@ -59,6 +66,7 @@ ALTS = [
     "coacd",
     "boxes",
     "cylinders",
+    "ceiling",
 ]
 METHODS = ["ours"] + ALTS
 SWEEP = (30, 60, 120, 250, 500, 1000, 2000)  # QEM triangle counts drawn as a curve
@@ -188,6 +196,17 @@ def run_model(path: Path, seg_path: Path, coacd: bool, keep_masks: bool):
         d = ours["default"].descriptor
         add("boxes", budget, *qa.primitives(d, d.samples, t.parts_kept, "boxes"))
         add("cylinders", budget, *qa.primitives(d, d.samples, t.parts_kept, "cylinders"))
+    # the finest d-cylinders of this descriptor, the same row at every LOD
+    # (unquantized, as drawn; bytes: its --split file)
+    o, d = Options(), ours["default"].descriptor
+    last = approximate(d, CEILING, replace(o.approximate, min_error=0.0))  # to min_slices
+    fine = build_geometry(d, [last], o.geometry)
+    vc, fc = thumbnail_mesh(fine, CEILING)
+    cbytes = len(glb_bytes(None, fine, {}, [CEILING], quantize=True))
+    m = qm.evaluate(ref, vc, fc)
+    for budget in LODS:
+        rows.append(dict(m, model=path.stem, method="ceiling", lod=budget, bytes=cbytes,
+                         cylinders=len(fine.thumbnails[0].cylinders)))  # fmt: skip
     for n in SWEEP:  # QEM's whole curve, for the plot
         add("qem sweep", 0, *qa.qem(v, f, n), {"n": n})
     if keep_masks:
@@ -201,26 +220,29 @@ def table(rows: list[dict]) -> str:
         at = [r for r in rows if r["lod"] == budget]
         ours = {r["model"]: r for r in at if r["method"] == "ours"}
         inst = {r["model"]: r for r in at if r["method"] == "ours-instanced"}
+        ceil = {r["model"]: r for r in at if r["method"] == "ceiling"}
         out.append(f"\n### LOD {budget}\n")
         out.append(
             "| method | models | silhouette IoU | Chamfer | worst part | parts kept | KB | triangles "
-            "| we beat: IoU | worst part | both |"
+            "| we beat: IoU | worst part | both | ceiling beats: IoU |"
         )
-        out.append("|---|---|---|---|---|---|---|---|---|---|---|")
+        out.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
         for method in METHODS:
             rs = [r for r in at if r["method"] == method]
             if not rs:
                 continue
             mean = {k: float(np.nanmean([r[k] for r in rs])) for k in
                     ("iou", "chamfer", "worst_part", "parts_kept", "bytes", "triangles")}  # fmt: skip
-            if method in ("ours", "ours-f32", "ours-instanced"):
-                beat = "| - | - | - |"
+            if method in ("ours", "ours-f32", "ours-instanced", "ceiling"):
+                beat = "| - | - | - | - |"
             else:  # the @inst-bytes rows against the instanced file, the others against ours
                 me = inst if method.endswith("@inst-bytes") else ours
                 b_iou = [me[r["model"]]["iou"] > r["iou"] for r in rs]
                 b_wp = [me[r["model"]]["worst_part"] < r["worst_part"] for r in rs]
                 both = [a and b for a, b in zip(b_iou, b_wp)]
-                beat = f"| {np.mean(b_iou):.0%} | {np.mean(b_wp):.0%} | {np.mean(both):.0%} |"
+                c_iou = [ceil[r["model"]]["iou"] > r["iou"] for r in rs if r["model"] in ceil]
+                c = f"{np.mean(c_iou):.0%}" if c_iou else "-"
+                beat = f"| {np.mean(b_iou):.0%} | {np.mean(b_wp):.0%} | {np.mean(both):.0%} | {c} |"
             out.append(
                 f"| {method} | {len(rs)} | {mean['iou']:.3f} | {mean['chamfer']:.4f} | {mean['worst_part']:.4f} "
                 f"| {mean['parts_kept']:.2f} | {mean['bytes'] / 1024:.1f} | {mean['triangles']:.0f} {beat}"
