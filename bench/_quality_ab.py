@@ -49,11 +49,13 @@ def main() -> None:
     ap.add_argument("--corpus", default="../shared/corpus")
     ap.add_argument("--models", default="")
     ap.add_argument("--base", default="", help="KEY=VALUE,... for A (default: the defaults)")
+    ap.add_argument("--train", action="store_true",
+                    help="the 76 psb-train/ models (corpus/psb-train/index.json) instead of psb/")  # fmt: skip
     ap.add_argument("settings", nargs="*")
     args = ap.parse_args()
     corpus = Path(args.corpus)
-    index = json.loads((corpus / "index.json").read_text())
-    entries = [e for e in index if e["path"].startswith("psb/")]
+    index = json.loads((corpus / ("psb-train" if args.train else "") / "index.json").read_text())
+    entries = [e for e in index if e["path"].startswith("psb-train/" if args.train else "psb/")]
     if args.models:
         entries = [e for e in entries if Path(e["path"]).stem in set(args.models.split(","))]
     opts = {"A": variant(list(filter(None, args.base.split(",")))), "B": variant(args.settings)}

@@ -119,6 +119,11 @@ class DescribeOptions:
     axis: str = "best"
     axis_slices: int = 16
     axis_gain: float = 0.7
+    # the score: "outline" = each slice's outline (the farthest sample of 16
+    # sectors) against its ellipse, so a mug's inner wall is no error and its
+    # body is sliced along its axis; "all" = every sample (before; numbers in
+    # docs/decisions/describe.md)
+    axis_score: str = "outline"
     # radii at most the slice's farthest sample from its centre (paper: off)
     clamp_radii: bool = True
     # slice radii: "fit" = the least-squares ellipse (paper); "extent" = the

@@ -237,3 +237,28 @@ def _schema() -> dict:
 
     path = resources.files("gltf_thumbs").joinpath("gltf/schema/gltf_thumbs-3.0.0.schema.json")
     return json.loads(path.read_text())
+
+
+@pytest.mark.parametrize("height", [1.4, 1.6, 1.8])
+def test_a_hollow_mug_is_sliced_along_its_axis(height):
+    """A mug about as tall as wide: scored by the slices' outlines, its inner
+    wall is no error, and it is sliced along its axis (the slices are rings);
+    scored by every sample ("all", before), the inner wall made slicing across
+    look better and the mug became a sideways barrel (PSB 22, psb-train 24)."""
+    import trimesh
+
+    wall = trimesh.creation.annulus(r_min=0.88, r_max=1.0, height=height, sections=48)
+    base = trimesh.creation.cylinder(radius=0.88, height=0.1, sections=48)
+    base.apply_translation([0, 0, -height / 2 + 0.05])
+    mug = trimesh.util.concatenate([wall, base])
+    rng = np.random.default_rng(5)
+    rot = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    rot *= np.sign(np.linalg.det(rot))
+    v, f = np.asarray(mug.vertices) @ rot.T, np.asarray(mug.faces)
+
+    def along_axis(score):
+        d = describe(Mesh(v, f), one_part(v, f), DescribeOptions(axis_score=score))
+        return abs(float(d.parts[0].rotation[:, 0] @ rot[:, 2]))
+
+    assert along_axis("outline") > 0.95
+    assert along_axis("all") < 0.5  # across the mug

@@ -32,6 +32,8 @@ from ..types import Decomposition, Mesh, Part, PartsDescriptor
 from .man_made import fit_exponents, flat_frame
 
 RADII_RULES = ("fit", "extent", "auto")
+AXIS_SCORES = ("outline", "all")
+AXIS_SECTORS = 16  # angular sectors of a slice's outline in the best-axis score
 
 
 def describe(
@@ -44,6 +46,11 @@ def describe(
         raise InputError(
             "describe.radii",
             f"unknown rule {options.radii!r} (choose from {', '.join(RADII_RULES)})",
+        )
+    if options.axis_score not in AXIS_SCORES:
+        raise InputError(
+            "describe.axis_score",
+            f"unknown score {options.axis_score!r} (choose from {', '.join(AXIS_SCORES)})",
         )
     labels = decomposition.face_labels
     part_area = np.bincount(labels, weights=face_area, minlength=decomposition.n_parts)
@@ -127,8 +134,12 @@ def best_axis(
 
     Each of the three principal axes (cyclic column orders, so the frame stays
     right-handed) slices the part into ``options.axis_slices`` slabs; the score
-    is the samples' mean distance to their slice's ellipse, approximated by
-    ``|sqrt((dy/RW)^2 + (dz/RH)^2) - 1| * sqrt(RW * RH)``. The first principal
+    (``axis_score="outline"``) is the mean distance of the slices' outlines to
+    their ellipses (``_outline_distance``): a d-cylinder is solid, so only a
+    slice's outline shows, and a hollow part's inner wall (a mug's, sliced
+    along its axis) is no error. ``"all"``: every sample's distance,
+    approximated by ``|sqrt((dy/RW)^2 + (dz/RH)^2) - 1| * sqrt(RW * RH)``,
+    which let a mug's inner wall turn it into a sideways barrel. The first principal
     axis is kept unless another scores below ``options.axis_gain`` times its
     score: a squat part (a cup, a head) is sliced across its axis of symmetry
     rather than along its widest extent, where slices are not ellipses.
@@ -143,10 +154,32 @@ def best_axis(
         c, r, _ = measure_slices(local, lo, hi, n, unsmoothed)
         k = np.clip(((local[:, 0] - lo) / max(hi - lo, 1e-300) * n).astype(int), 0, n - 1)
         e = (local[:, 1:] - c[k]) / r[k]
-        dist = np.abs(np.sqrt((e * e).sum(axis=1)) - 1) * np.sqrt(r[k].prod(axis=1))
+        if options.axis_score == "outline":
+            dist = _outline_distance(e, k, r)
+        else:
+            dist = np.abs(np.sqrt((e * e).sum(axis=1)) - 1) * np.sqrt(r[k].prod(axis=1))
         scores.append(float(dist.mean()))
     best = int(np.argmin(scores))
     return frames[best] if scores[best] < options.axis_gain * scores[0] else frames[0]
+
+
+def _outline_distance(e: np.ndarray, k: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Distance of each slice's outline to its ellipse, in model units: per
+    slice ``k`` and each of AXIS_SECTORS angular sectors, the sample farthest
+    out (``e``: offsets over the radii ``r``) against the nearest of 64
+    points of the slice's ellipse (exact where the ellipse is thin, which the
+    ``sqrt(RW * RH)`` scaling is not: a slab's cross-sections)."""
+    rho = np.sqrt((e * e).sum(axis=1))
+    sector = (np.arctan2(e[:, 1], e[:, 0]) + np.pi) * (AXIS_SECTORS / (2 * np.pi))
+    cell = k * AXIS_SECTORS + np.minimum(sector.astype(int), AXIS_SECTORS - 1)
+    order = np.lexsort((-rho, cell))  # each cell's farthest sample first
+    first = order[np.r_[True, cell[order][1:] != cell[order][:-1]]]
+    t = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    ring = np.stack([np.cos(t), np.sin(t)], axis=1)
+    radii = r[k[first]]
+    pts = e[first] * radii  # back to model units
+    ellipse = ring[None, :, :] * radii[:, None, :]  # (cells, 64, 2)
+    return np.sqrt(((pts[:, None, :] - ellipse) ** 2).sum(axis=2)).min(axis=1)
 
 
 def sample_surface(triangles: np.ndarray, areas: np.ndarray, count: int, seed: int) -> np.ndarray:
