@@ -487,3 +487,23 @@ def test_psb_model_against_humans():
     segs = sorted((CORPUS / "psb/seg/121").glob("*.seg"))
     err = np.mean([rand_index_error(d.face_labels, np.loadtxt(s, dtype=int)) for s in segs])
     assert err < 0.08
+
+
+def test_a_double_sided_sheet_is_decomposed_as_one_sheet():
+    """Every face drawn twice, back to back (a double-sided export): the twins
+    are kept once, so the parts are those of the single-sided mesh, and each
+    twin gets its face's label."""
+    import trimesh
+
+    box = trimesh.creation.box(extents=(3.0, 1.0, 0.5))
+    limb = trimesh.creation.cylinder(radius=0.2, height=2.0, sections=16)
+    limb.apply_translation([0, 0, 1.2])
+    one = trimesh.util.concatenate([box, limb])
+    v, f = np.asarray(one.vertices), np.asarray(one.faces)
+    twice = np.vstack([f, f[:, ::-1]])
+    single = decompose(Mesh(v, f))
+    double = decompose(Mesh(v, twice))
+    assert double.n_parts == single.n_parts
+    lab = double.face_labels
+    assert np.array_equal(lab[: len(f)], lab[len(f) :])
+    assert rand_index_error(lab[: len(f)], single.face_labels) == 0

@@ -5,9 +5,9 @@ coincident vertices (one int64 key per quantised position), drops degenerate
 faces, finds the dual edges (face pairs sharing a mesh edge) and the connected
 pieces, makes the winding consistent within each piece (BFS parity, summed by
 pointer doubling) and turns every closed piece's normals outward (signed
-volume). Vertices and faces come out in an order of their positions, not
-of the file, so the decomposition does not depend on the order a model's
-faces are stored in. See docs/decisions/decompose.md.
+volume). A face repeated on the same vertices is kept once. Vertices and
+faces come out in an order of their positions, not of the file, so the
+decomposition does not depend on the order a model's faces are stored in. See docs/decisions/decompose.md.
 """
 
 from __future__ import annotations
@@ -172,9 +172,14 @@ def _merge_vertices(v: np.ndarray, lo: np.ndarray, diag: float):
 
 def _canonical_order(fm: np.ndarray, keep: np.ndarray, nv: int) -> np.ndarray:
     """``keep`` (indices of valid faces of ``fm``) sorted by each face's
-    sorted vertex numbers, then by its vertices as stored (a face repeated
-    with another winding). One int64 key when it fits (a 6-key lexsort
-    costs 20 ms on 30k faces), the lexsort where the key ties or overflows."""
+    sorted vertex numbers, then by its vertices as stored, and a face
+    repeated on the same three vertices (a double-sided sheet drawn twice,
+    back to back) kept once, the first in that order: its twin would make
+    every edge of the sheet one of four faces, the winding inconsistent and
+    the sheet all creases (real/chair_model.obj came out as 46 chips). The
+    dropped twin takes the label of the kept one (core._finish). One int64
+    key when it fits (a 6-key lexsort costs 20 ms on 30k faces), the lexsort
+    where the key ties or overflows."""
     f = np.take(fm, keep, axis=0)
     lo, hi = np.minimum(f[:, 0], f[:, 1]), np.maximum(f[:, 0], f[:, 1])
     t = np.maximum(lo, f[:, 2])  # the row sorted (np.sort(axis=1) is 4x slower)
@@ -191,7 +196,10 @@ def _canonical_order(fm: np.ndarray, keep: np.ndarray, nv: int) -> np.ndarray:
         ks = key[o]
         if not (ks[1:] == ks[:-1]).any():
             return keep[o]
-    return keep[np.lexsort((f[:, 2], f[:, 1], f[:, 0], s2, s1, s0))]
+    o = np.lexsort((f[:, 2], f[:, 1], f[:, 0], s2, s1, s0))
+    so = np.stack([s0, s1, s2], axis=1)[o]
+    repeat = np.r_[False, (so[1:] == so[:-1]).all(axis=1)]
+    return keep[o[~repeat]]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
