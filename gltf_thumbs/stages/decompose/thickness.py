@@ -37,7 +37,7 @@ def medial_radius(
     p = np.take(g.centroid, query, axis=0)
     n = np.take(g.normal, query, axis=0)
     tree = cKDTree(p)
-    kk = min(6, len(query))
+    kk, k2 = min(6, len(query)), min(2, len(query))
     r = np.full(len(query), rmax)
     active = np.arange(len(query))
     cmin = np.cos(min_angle)
@@ -47,19 +47,25 @@ def medial_radius(
             break
         pa, na, ra = np.take(p, active, axis=0), np.take(n, active, axis=0), r[active]
         c = pa - na * ra[:, None]
-        d, j = tree.query(c, k=kk)
-        d = d.reshape(len(active), kk)
-        j = j.reshape(len(active), kk)
-        q = np.take(p, j, axis=0)  # (a, k, 3)
-        u = (pa - c) / np.maximum(ra, 1e-300)[:, None]
-        w = (q - c[:, None]) / np.maximum(d, 1e-300)[..., None]
-        sep = np.einsum("ij,ikj->ik", u, w)  # cos of the separation angle
-        near = np.einsum("ikj,ikj->ik", q - pa[:, None], q - pa[:, None]) < near2
-        ok = (j != active[:, None]) & ~((sep > cmin) & near) & (d < ra[:, None] * (1 - 1e-4))
-        has = ok.any(axis=1)
-        first = np.argmax(ok, axis=1)
-        qq = np.take(p, j[np.arange(len(active)), first], axis=0)
-        diff = pa - qq
+        # the 2 nearest first (a quarter cheaper than the 6 nearest): a
+        # nearest point closer than the second settles the ball when it
+        # counts, or when it lies outside the ball (then every point does);
+        # the 6 nearest where it is noise or ties (the 6's order decides)
+        d, j = tree.query(c, k=k2)
+        d, j = d.reshape(-1, k2), j.reshape(-1, k2)
+        ok, inside = _counts(p, pa, c, ra, d[:, :1], j[:, :1], active, cmin, near2)
+        has, pick = ok[:, 0], j[:, 0]
+        more = inside[:, 0] & ~ok[:, 0]
+        if k2 > 1:
+            more |= d[:, 0] == d[:, 1]
+        more = np.flatnonzero(more)
+        if more.size:
+            d, j = tree.query(c[more], k=kk)
+            d, j = d.reshape(-1, kk), j.reshape(-1, kk)
+            ok, _ = _counts(p, pa[more], c[more], ra[more], d, j, active[more], cmin, near2)
+            has[more] = ok.any(axis=1)
+            pick[more] = j[np.arange(more.size), np.argmax(ok, axis=1)]
+        diff = pa - np.take(p, pick, axis=0)
         den = 2 * np.einsum("ij,ij->i", diff, na)
         rn = np.einsum("ij,ij->i", diff, diff) / np.maximum(den, 1e-300)
         rn = np.where(den > 1e-300, rn, ra)
@@ -67,6 +73,20 @@ def medial_radius(
         r[active[shrink]] = rn[shrink]
         active = active[shrink]
     return r
+
+
+def _counts(p, pa, c, ra, d, j, active, cmin, near2):
+    """(ok (a, k), inside (a, k)): which of the nearest points ``j`` (a, k)
+    of the ball centres ``c`` (at distances ``d``) lie inside their ball,
+    and which of those count: not the face itself, not surface noise (near
+    the tangent point and seen at less than min_angle from it)."""
+    q = np.take(p, j, axis=0)  # (a, k, 3)
+    u = (pa - c) / np.maximum(ra, 1e-300)[:, None]
+    w = (q - c[:, None]) / np.maximum(d, 1e-300)[..., None]
+    sep = np.einsum("ij,ikj->ik", u, w)  # cos of the separation angle
+    near = np.einsum("ikj,ikj->ik", q - pa[:, None], q - pa[:, None]) < near2
+    inside = d < ra[:, None] * (1 - 1e-4)
+    return (j != active[:, None]) & ~((sep > cmin) & near) & inside, inside
 
 
 def dilate(pg: PatchGraph, x: np.ndarray, steps: int) -> np.ndarray:
