@@ -52,13 +52,14 @@ class _Greedy:
         self.own = [[] for _ in range(n)]  # pairs pushed by each region, a heap
         self.small = o.small_region * total_area
         self.w_thick, self.power, self.stop = o.w_thick, o.small_power, o.merge_cost
+        # (the cost's constants; x ** 1.0 is x)
+        self.consts = self.small, o.w_thick, o.small_power, o.merge_cost, o.small_power == 1.0
 
     def merge(self, a: int, b: int, c: float, heap: list) -> None:
-        """Merge region b into a (a merge of cost c); a's new pairs with their
-        costs become its own heap, those at most ``merge_cost`` only (a
-        dearer pair would end the pass when popped, after every cheaper one:
-        leaving it out changes no merge). Written out, not in a method per
-        pair: this loop is most of the first pass's time."""
+        """Merge region b into a (a merge of cost c); a's new pairs at most
+        ``merge_cost`` (a dearer one would end the pass when popped, after
+        every cheaper one) become its own heap. Written out, not in a method
+        per pair: this loop is most of the first pass's time."""
         nbr, ver, area, tw, mt, inner = self.nbr, self.ver, self.area, self.tw, self.mt, self.inner
         ia, ib = inner[a], inner[b]
         if ib > ia:
@@ -89,8 +90,7 @@ class _Greedy:
         va = ver[a] + 1
         ver[a] = va
         ver[b] += 1
-        small, w_thick, power, stop = self.small, self.w_thick, self.power, self.stop
-        linear = power == 1.0  # x ** 1.0 is x
+        small, w_thick, power, stop, linear = self.consts
         own = []
         add = own.append
         for s_, (L, K) in na.items():
@@ -99,9 +99,8 @@ class _Greedy:
             cc = K / L if L > 0 else 0.0
             d = ma - mt[s_]
             cc += w_thick * (d if d >= 0 else -d)
-            m = area[s_]
-            if aa < m:
-                m = aa
+            a_s = area[s_]
+            m = aa if aa < a_s else a_s
             if m < small:
                 cc *= m / small if linear else (m / small) ** power
             if cc > stop:

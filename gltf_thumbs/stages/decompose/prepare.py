@@ -80,8 +80,7 @@ def prepare(mesh: Mesh) -> Geo:
     """Validate and clean ``mesh`` (raises InputError with a one-line reason)."""
     v, f = _check(mesh)
     # per column (a reduction over axis 0 of (n, 3) is 10x slower)
-    lo = np.array([v[:, i].min() for i in range(3)])
-    hi = np.array([v[:, i].max() for i in range(3)])
+    lo, hi = (np.array([op(v[:, i]) for i in range(3)]) for op in (np.min, np.max))
     diag = float(np.linalg.norm(hi - lo))
     if not diag > 0:
         raise InputError(mesh.source, "mesh has zero extent")
