@@ -32,6 +32,7 @@ from ..types import PartsDescriptor, Thumbnail
 from .codec import Blob, encode_parts, encode_thumbnail
 from .container import pack_glb
 from .glb import part_colour
+from .rotation import quaternion
 from .tube import fit_rings, ring_x, tube_strip
 
 EXTENSION = "EXT_mesh_gpu_instancing"
@@ -181,15 +182,8 @@ def _choose_classes(residual: np.ndarray, most: int, gain: float = 0.0) -> list[
 
 def _quaternion(m: np.ndarray) -> np.ndarray:
     """Unit quaternion (x, y, z, w), w >= 0, of the rotation matrix ``m``."""
-    w = np.sqrt(max(0.0, 1 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
-    x = np.sqrt(max(0.0, 1 + m[0, 0] - m[1, 1] - m[2, 2])) / 2
-    y = np.sqrt(max(0.0, 1 - m[0, 0] + m[1, 1] - m[2, 2])) / 2
-    z = np.sqrt(max(0.0, 1 - m[0, 0] - m[1, 1] + m[2, 2])) / 2
-    x = np.copysign(x, m[2, 1] - m[1, 2])
-    y = np.copysign(y, m[0, 2] - m[2, 0])
-    z = np.copysign(z, m[1, 0] - m[0, 1])
-    q = np.array([x, y, z, w])
-    return q / np.linalg.norm(q)
+    q = quaternion(m)
+    return -q if q[3] < 0 else q
 
 
 # a d-cylinder of a part whose slices' mean superellipse exponent (stages/man_made.py)
