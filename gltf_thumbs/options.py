@@ -119,11 +119,12 @@ class DescribeOptions:
     axis: str = "best"
     axis_slices: int = 16
     axis_gain: float = 0.7
-    # the score: "outline" = each slice's outline (the farthest sample of 16
-    # sectors) against its ellipse, so a mug's inner wall is no error and its
-    # body is sliced along its axis; "all" = every sample (before; numbers in
-    # docs/decisions/describe.md)
-    axis_score: str = "outline"
+    # the score: "all" = every sample's distance to its slice's ellipse;
+    # "outline" = each slice's outline only (the farthest sample of 16
+    # sectors), so a mug's inner wall is no error and its body is sliced along
+    # its axis: +0.03-0.05 IoU on the two mugs, but a round head sliced front
+    # to back no longer reaches its top (docs/decisions/describe.md)
+    axis_score: str = "all"
     # radii at most the slice's farthest sample from its centre (paper: off)
     clamp_radii: bool = True
     # slice radii: "fit" = the least-squares ellipse (paper); "extent" = the
