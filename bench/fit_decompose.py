@@ -44,6 +44,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from _decompose_joint import parse_variant  # noqa: E402
 from bench_decompose import rand_index_error, read_seg  # noqa: E402
 
 from gltf_thumbs.options import DecomposeOptions  # noqa: E402
@@ -224,6 +225,13 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(OUT))
     ap.add_argument("--loco-only", action="store_true", help="keep the file's train fit")
     ap.add_argument("--only", default="", help="comma-separated categories (a quick look)")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        help="start from these options instead of the defaults, e.g. --set conc_scale=0.75"
+        " (a variant's fit: write it elsewhere with --out)",
+    )
     args = ap.parse_args(argv)
     corpus = Path(args.corpus)
     index = json.loads((corpus / "psb-train" / "index.json").read_text())
@@ -236,14 +244,15 @@ def main(argv=None) -> int:
     def log(msg):
         print(msg, flush=True)
 
+    start = DecomposeOptions(**parse_variant(",".join(args.set))[1])
     out = Path(args.out)
     if args.loco_only:
         res = json.loads(out.read_text())
-        o = dataclasses.replace(DecomposeOptions(), **_tuples(res["train"]))
+        o = dataclasses.replace(start, **_tuples(res["train"]))
         adj = res["adjust"]
     else:
         log("train (all fitting models):")
-        o, adj, err = fit(models, DecomposeOptions(), GRID, log=log)
+        o, adj, err = fit(models, start, GRID, log=log)
         o = dataclasses.replace(o, **THUMBNAILS)
         e2 = evaluate(models, o)
         log(f"with {THUMBNAILS} for the thumbnails: {e2:.4f}")
