@@ -68,11 +68,8 @@ class DecomposeOptions:
     smooth_steps: int = 2  # neighbour averages of log thickness over patches
     # first pass: greedy merging of patches across their cheapest boundary
     convex_weight: float = 0.0  # a convex bend counts this much of a concave one
-    # concavity at the scale of parts (opt-in, measured and not taken:
-    # docs/decisions/decompose.md): the second pass's concavity feature
-    # measured on a copy of the mesh smoothed by a Laplacian kernel
-    # conc_scale patch spacings wide (0 = off); conc_scale_first: the first
-    # pass's costs too
+    # opt-in, not taken (decompose.md): the second pass's (_first: both passes')
+    # concavity on a copy smoothed over conc_scale patch spacings (0 = off)
     conc_scale: float = 0.0
     conc_scale_first: bool = False
     w_thick: float = 0.05  # cost per unit of |log thickness ratio|
