@@ -42,16 +42,8 @@ def describe(
     """Measure every part of ``mesh`` as labelled by ``decomposition``."""
     tri = mesh.vertices[mesh.faces]  # (m, 3, 3)
     face_area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    if options.radii not in RADII_RULES:
-        raise InputError(
-            "describe.radii",
-            f"unknown rule {options.radii!r} (choose from {', '.join(RADII_RULES)})",
-        )
-    if options.axis_score not in AXIS_SCORES:
-        raise InputError(
-            "describe.axis_score",
-            f"unknown score {options.axis_score!r} (choose from {', '.join(AXIS_SCORES)})",
-        )
+    _check_choice("describe.radii", "rule", options.radii, RADII_RULES)
+    _check_choice("describe.axis_score", "score", options.axis_score, AXIS_SCORES)
     labels = decomposition.face_labels
     part_area = np.bincount(labels, weights=face_area, minlength=decomposition.n_parts)
     total_area = max(part_area.sum(), 1e-300)
@@ -99,6 +91,11 @@ def describe(
     return PartsDescriptor(
         parts=tuple(parts), bounds=mesh.bounds, seed=options.seed, samples=tuple(samples)
     )
+
+
+def _check_choice(name: str, what: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise InputError(name, f"unknown {what} {value!r} (choose from {', '.join(choices)})")
 
 
 def _frame(points, triangles, areas, vertices, options: DescribeOptions):
