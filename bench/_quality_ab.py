@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import ast
-import json
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -21,7 +20,7 @@ import trimesh
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _quality_metrics as qm  # noqa: E402
-from bench_quality import LODS, thumbnail_mesh  # noqa: E402
+from bench_quality import LODS, psb_entries, thumbnail_mesh  # noqa: E402
 
 from gltf_thumbs.gltf.glb import glb_bytes  # noqa: E402
 from gltf_thumbs.options import Options, with_preset  # noqa: E402
@@ -54,10 +53,7 @@ def main() -> None:
     ap.add_argument("settings", nargs="*")
     args = ap.parse_args()
     corpus = Path(args.corpus)
-    index = json.loads((corpus / ("psb-train" if args.train else "") / "index.json").read_text())
-    entries = [e for e in index if e["path"].startswith("psb-train/" if args.train else "psb/")]
-    if args.models:
-        entries = [e for e in entries if Path(e["path"]).stem in set(args.models.split(","))]
+    entries = psb_entries(corpus, args.models, args.train)
     opts = {"A": variant(list(filter(None, args.base.split(",")))), "B": variant(args.settings)}
     res = {(v, b): [] for v in opts for b in LODS}
     for e in entries:

@@ -240,9 +240,9 @@ def table(rows: list[dict]) -> str:
                 b_iou = [me[r["model"]]["iou"] > r["iou"] for r in rs]
                 b_wp = [me[r["model"]]["worst_part"] < r["worst_part"] for r in rs]
                 both = [a and b for a, b in zip(b_iou, b_wp)]
-                c_iou = [ceil[r["model"]]["iou"] > r["iou"] for r in rs if r["model"] in ceil]
-                c = f"{np.mean(c_iou):.0%}" if c_iou else "-"
-                beat = f"| {np.mean(b_iou):.0%} | {np.mean(b_wp):.0%} | {np.mean(both):.0%} | {c} |"
+                c_iou = [ceil[r["model"]]["iou"] > r["iou"] for r in rs]
+                beat = (f"| {np.mean(b_iou):.0%} | {np.mean(b_wp):.0%} | {np.mean(both):.0%} "
+                        f"| {np.mean(c_iou):.0%} |")  # fmt: skip
             out.append(
                 f"| {method} | {len(rs)} | {mean['iou']:.3f} | {mean['chamfer']:.4f} | {mean['worst_part']:.4f} "
                 f"| {mean['parts_kept']:.2f} | {mean['bytes'] / 1024:.1f} | {mean['triangles']:.0f} {beat}"
@@ -348,11 +348,13 @@ def picture_sheet(worst: list[str], masks: dict, rows: list[dict], path: Path) -
     plt.close(fig)
 
 
-def psb_entries(corpus: Path, models: str = "") -> list[dict]:
-    """The corpus index's psb/ models with human segmentations; ``models``:
-    comma-separated ids to keep (all when empty)."""
-    index = json.loads((corpus / "index.json").read_text())
-    entries = [e for e in index if e["path"].startswith("psb/") and e.get("human_segmentations")]
+def psb_entries(corpus: Path, models: str = "", train: bool = False) -> list[dict]:
+    """The corpus index's psb/ models with human segmentations (``train``: the
+    psb-train/ ones, from their own index); ``models``: comma-separated ids
+    to keep (all when empty)."""
+    sub = "psb-train" if train else "psb"
+    index = json.loads((corpus / (sub if train else "") / "index.json").read_text())
+    entries = [e for e in index if e["path"].startswith(sub + "/") and e.get("human_segmentations")]
     if models:
         wanted = set(models.split(","))
         entries = [e for e in entries if Path(e["path"]).stem in wanted]
