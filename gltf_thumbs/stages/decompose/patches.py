@@ -18,7 +18,7 @@ import numpy as np
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 from ...options import DecomposeOptions
-from .prepare import Geo, dual_graph, row_norm
+from .prepare import Geo, dual_graph, group_sums, row_norm
 from .smoothed import smoothed_patches
 
 
@@ -191,19 +191,8 @@ def patch_graph(g: Geo, patch: np.ndarray, o: DecomposeOptions) -> PatchGraph:
     """The ``PatchGraph`` of ``patch`` (k,), the patch of each face."""
     npch = int(patch.max()) + 1
     area = np.bincount(patch, weights=g.area, minlength=npch)
-    an = np.stack(
-        [np.bincount(patch, weights=g.area * g.normal[:, i], minlength=npch) for i in range(3)], 1
-    )
-    cen = (
-        np.stack(
-            [
-                np.bincount(patch, weights=g.area * g.centroid[:, i], minlength=npch)
-                for i in range(3)
-            ],
-            1,
-        )
-        / np.maximum(area, 1e-300)[:, None]
-    )
+    an = group_sums(patch, g.area[:, None] * g.normal, npch)
+    cen = group_sums(patch, g.area[:, None] * g.centroid, npch) / np.maximum(area, 1e-300)[:, None]
     nrm = an / np.maximum(np.linalg.norm(an, axis=1), 1e-300)[:, None]
     pa, pb = patch[g.fa], patch[g.fb]
     cross = pa != pb

@@ -201,6 +201,11 @@ def _canonical_order(fm: np.ndarray, keep: np.ndarray, nv: int) -> np.ndarray:
     return keep[o[~repeat]]
 
 
+def group_sums(group: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """(n, 3) sums of the rows of ``values`` (k, 3) by ``group`` (k,), per column."""
+    return np.stack([np.bincount(group, weights=values[:, i], minlength=n) for i in range(3)], 1)
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product of (n, 3) arrays (np.cross is 3x slower here)."""
     out = np.empty_like(a)

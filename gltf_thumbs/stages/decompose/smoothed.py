@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse import csr_matrix
 
-from .prepare import Geo, _cross
+from .prepare import Geo, _cross, group_sums
 
 
 def smoothing_steps(g: Geo, scale: float, n_patches: int) -> int:
@@ -55,9 +55,8 @@ def smoothed_patches(g: Geo, patch: np.ndarray, scale: float, n_patches: int):
     sgn = np.sign(np.einsum("ij,ij->i", _cross(t0[:, 1] - t0[:, 0], t0[:, 2] - t0[:, 0]), g.normal))
     cr *= sgn[:, None]
     npch = int(patch.max()) + 1
-    an = np.stack([np.bincount(patch, weights=cr[:, i], minlength=npch) for i in range(3)], 1)
-    c = (tri[:, 0] + tri[:, 1] + tri[:, 2]) * (g.area / 3)[:, None]
-    cen = np.stack([np.bincount(patch, weights=c[:, i], minlength=npch) for i in range(3)], 1)
+    an = group_sums(patch, cr, npch)
+    cen = group_sums(patch, (tri[:, 0] + tri[:, 1] + tri[:, 2]) * (g.area / 3)[:, None], npch)
     cen /= np.maximum(np.bincount(patch, weights=g.area, minlength=npch), 1e-300)[:, None]
     nrm = an / np.maximum(np.linalg.norm(an, axis=1), 1e-300)[:, None]
     return nrm, cen
