@@ -28,6 +28,13 @@ in options.py are its "train" values.
 
     .venv/bin/python bench/fit_decompose.py --corpus ../shared/corpus
     .venv/bin/python bench/fit_decompose.py --loco-only   # keep "train", redo the folds
+
+Variants (measured, not taken; docs/decisions/decompose.md, "A trajectory-aware
+fit"): ``--trajectory N`` refits the regression N rounds on the pairs of every
+state the second pass visits with the weights so far (DAgger); ``--ri-labels``
+labels and weights a pair by what merging it does to the Rand Index error;
+``--depth`` adds the hull depth (a seventh weight); ``--grid logit`` sweeps
+only the shift and scales.
 """
 
 from __future__ import annotations
@@ -49,7 +56,7 @@ from bench_decompose import rand_index_error, read_seg  # noqa: E402
 
 from gltf_thumbs.options import DecomposeOptions  # noqa: E402
 from gltf_thumbs.stages.decompose.core import face_labels, merge_regions, surface  # noqa: E402
-from gltf_thumbs.stages.decompose.merge import merge_patches, pair_features  # noqa: E402
+from gltf_thumbs.stages.decompose.merge import _join, merge_patches, pair_features  # noqa: E402
 from gltf_thumbs.stages.load import load_mesh  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "fit_decompose.json"
@@ -75,6 +82,10 @@ SHIFTS = [-2.0, -1.5, -1.0, -0.75, -0.5, -0.25, 0.0, 0.25]
 SCALES = [0.5, 0.75, 1.0, 1.25, 1.5, 2.0]
 # the logistic fit's adjustments: b0 + b0_shift, bk x bk_scale (k = 1, 2, 3)
 ADJUST = {"b0_shift": 0.0, "b1_scale": 1.0, "b2_scale": 1.0, "b3_scale": 1.0}
+ADJUST_KEYS = tuple(ADJUST) + ("b6_scale",)  # b6: the hull depth (--depth)
+# the logistic fit: its columns of pair_features, DAgger rounds (--trajectory)
+# and its labels: "majority" (Model._labelled) or "ri" (Model._ri_labelled)
+LOGIT = {"cols": (0, 1, 2, 3), "trajectory": 0, "labels": "majority"}
 GRID = [
     ("b0_shift", SHIFTS),
     ("n_patches", [500, 700, 1000]),
@@ -98,6 +109,9 @@ MARGIN = 1e-4
 # ring handle in two (tests/test_decompose.py); 4 keeps it one part.
 THUMBNAILS = {"tube_thick": 4.0}
 FITTED = ("part_logit",) + tuple(dict.fromkeys(k for k, _ in GRID if k not in ADJUST))
+# --grid logit: only the logistic fit's shift and scales (the other values
+# stay the start's); with --depth also the depth's scale
+LOGIT_GRID = [(k, v) for k, v in GRID if k in ADJUST]
 
 
 class Model:
@@ -135,13 +149,41 @@ class Model:
         lab = face_labels(self.mesh, s, reg)
         return float(np.mean([rand_index_error(lab, h) for h in self.segs]))
 
-    def pairs(self, o: DecomposeOptions):
+    def pairs(self, o: DecomposeOptions, depth: bool = False, ri: bool = False):
         """(X (n, 6), y (n,) humans say one part, w (n,)) over the adjacent
-        first-pass region pairs."""
+        first-pass region pairs (X (n, 7) with ``depth``)."""
         s = self.surface(o)
         reg = np.unique(self.first(o), return_inverse=True)[1].ravel()
         lt = np.log(np.maximum(s.thick, 1e-300)) * s.pg.area
-        i, j, X = pair_features(s.pg, reg, lt)
+        lab = self._ri_labelled if ri else self._labelled
+        return lab(s, reg, *pair_features(s.pg, reg, lt, depth))
+
+    def visited(self, o: DecomposeOptions, depth: bool = False, ri: bool = False):
+        """The pairs (X, y, w as ``pairs``) at every state the second pass
+        visits with ``o.part_logit``: the first-pass regions, then after
+        each merge (``merge.merge_parts``'s loop), to the state it stops at."""
+        s = self.surface(o)
+        reg = np.unique(self.first(o), return_inverse=True)[1].ravel()
+        lt = np.log(np.maximum(s.thick, 1e-300)) * s.pg.area
+        n = 7 if depth else 6
+        b = np.array(tuple(o.part_logit) + (0.0,) * n)[:n]
+        out = []
+        while int(reg.max()) > 0:
+            i, j, X = pair_features(s.pg, reg, lt, depth)
+            if i.size == 0:
+                break
+            out.append((self._ri_labelled if ri else self._labelled)(s, reg, i, j, X))
+            score = X @ b
+            k = int(np.argmax(score))
+            if score[k] <= 0:
+                break
+            reg = _join(reg, int(i[k]), int(j[k]))
+        return tuple(np.concatenate([d[c] for d in out]) for c in range(3)) if out else None
+
+    def _labelled(self, s, reg, i, j, X):
+        """X with the humans' answer for each pair (i, j) of regions ``reg``
+        (the majority of the segmentations put both mostly in one segment)
+        and its weight (the smaller region's share of the area)."""
         R = int(reg.max()) + 1
         src = s.g0.keep[s.parent] if s.parent is not None else s.g0.keep
         fr = reg[s.patch]
@@ -155,10 +197,52 @@ class Model:
         area = np.bincount(reg, weights=s.pg.area, minlength=R) / s.pg.area.sum()
         return X, votes * 2 >= len(self.segs), np.minimum(area[i], area[j])
 
+    def _ri_labelled(self, s, reg, i, j, X):
+        """X with what merging each pair (i, j) does to the Rand Index error
+        (mean over the segmentations): y = merging lowers it (the humans put
+        at least half of the face pairs across the boundary in one segment),
+        w = by how much (|pairs across - 2 x those joined| over all pairs)."""
+        R = int(reg.max()) + 1
+        src = s.g0.keep[s.parent] if s.parent is not None else s.g0.keep
+        fr = reg[s.patch]
+        n = np.bincount(fr, minlength=R).astype(float)
+        joined = np.zeros(len(i))
+        for h in self.segs:
+            hl = np.unique(h, return_inverse=True)[1].ravel()[src]
+            H = int(hl.max()) + 1
+            c = np.bincount(fr * H + hl, minlength=R * H).reshape(R, H).astype(float)
+            joined += (c[i] * c[j]).sum(axis=1) / len(self.segs)
+        gain = 2 * joined - n[i] * n[j]
+        return X, gain >= 0, np.abs(gain) / (len(fr) * (len(fr) - 1) / 2)
 
-def fit_logit(models: list[Model], o: DecomposeOptions, cols=(0, 1, 2, 3), ridge=1e-3):
-    """Weighted logistic regression (Newton) of the pairs of ``models``."""
-    data = [m.pairs(o) for m in models]
+
+def fit_logit(models: list[Model], o: DecomposeOptions, logit=None, adj=None):
+    """Weighted logistic regression of the pairs of ``models``: over their
+    first-pass region pairs, then (``logit["trajectory"]`` rounds, DAgger
+    style) over those and every pair at every state the second pass visits
+    with the weights fitted so far (adjusted by ``adj``), each pair once per
+    model. Columns ``logit["cols"]`` of ``pair_features`` (6: the depth)."""
+    lg = {**LOGIT, **(logit or {})}
+    cols, depth = lg["cols"], 6 in lg["cols"]
+    ri = lg["labels"] == "ri"
+    data = [m.pairs(o, depth, ri) for m in models]
+    beta = _newton(data, cols)
+    for r in range(lg["trajectory"]):
+        pol = with_logit(models, o, adj or ADJUST, beta, lg)
+        for k, m in enumerate(models):
+            v = m.visited(pol, depth, ri)
+            if v is not None:
+                both = [np.concatenate([data[k][c], v[c]]) for c in range(3)]
+                u = np.unique(both[0], axis=0, return_index=True)[1]
+                data[k] = tuple(x[u] for x in both)
+        beta = _newton(data, cols)
+        n = sum(len(d[1]) for d in data)
+        print(f"    trajectory round {r + 1}: {n} pairs, logistic fit {beta}", flush=True)
+    return beta
+
+
+def _newton(data, cols, ridge=1e-3):
+    """Weighted logistic regression (Newton) of the pairs (X, y, w) in ``data``."""
     X = np.vstack([d[0] for d in data])[:, list(cols)]
     y = np.concatenate([d[1] for d in data]).astype(float)
     w = np.concatenate([d[2] for d in data])
@@ -178,40 +262,47 @@ def evaluate(models: list[Model], o: DecomposeOptions) -> float:
     return float(np.mean([m.score(o) for m in models]))
 
 
-def with_logit(models, o: DecomposeOptions, adj: dict, base=None) -> DecomposeOptions:
-    """``o`` with the logistic weights fitted on ``models`` (or ``base``),
-    then adjusted by ``adj`` (ADJUST's keys)."""
-    b = base or fit_logit(models, o)
-    part = (b[0] + adj["b0_shift"],) + tuple(b[k] * adj[f"b{k}_scale"] for k in (1, 2, 3))
+def with_logit(models, o: DecomposeOptions, adj: dict, base=None, logit=None):
+    """``o`` with the logistic weights fitted on ``models`` (or ``base``, over
+    the columns ``logit["cols"]``), then adjusted by ``adj`` (ADJUST's keys;
+    a scale it lacks is 1); the columns not fitted get weight 0."""
+    cols = {**LOGIT, **(logit or {})}["cols"]
+    b = base or fit_logit(models, o, logit, adj)
+    part = [0.0] * (max(cols) + 1)
+    for c, x in zip(cols, b):
+        part[c] = x + adj["b0_shift"] if c == 0 else x * adj.get(f"b{c}_scale", 1.0)
     return dataclasses.replace(o, part_logit=tuple(round(float(x), 3) for x in part))
 
 
-def fit(models: list[Model], start: DecomposeOptions, grid, adj=None, log=print):
+def fit(models: list[Model], start: DecomposeOptions, grid, adj=None, log=print, logit=None):
     """Coordinate descent over ``grid`` from ``start``; the logistic weights
-    are fitted first and again whenever a first-pass parameter moves.
-    Returns (options, adjustments of the logistic fit, mean RI error)."""
+    (``fit_logit`` with ``logit``) are fitted first and again whenever a
+    first-pass parameter moves. Returns (options, adjustments of the
+    logistic fit, mean RI error)."""
     adj = dict(adj or ADJUST)
-    base = fit_logit(models, start)
-    o = with_logit(models, start, adj, base)
+    base = fit_logit(models, start, logit, adj)
+    o = with_logit(models, start, adj, base, logit)
     best = evaluate(models, o)
     log(f"  start {best:.4f} logistic fit {base}, part_logit={o.part_logit}")
     for key, values in grid:
         for v in values:
-            if v == (adj[key] if key in adj else getattr(o, key)):
+            if v == (adj.get(key, 1.0) if key in ADJUST_KEYS else getattr(o, key)):
                 continue
             t0 = time.perf_counter()
-            if key in adj:
+            if key in ADJUST_KEYS:
                 a2, b2 = {**adj, key: v}, base
-                cand = with_logit(models, o, a2, base)
+                cand = with_logit(models, o, a2, base, logit)
             else:
                 a2, cand = adj, dataclasses.replace(o, **{key: v})
-                b2 = fit_logit(models, cand) if key in FIRST_KEYS else base
-                cand = with_logit(models, cand, a2, b2)
+                b2 = fit_logit(models, cand, logit, a2) if key in FIRST_KEYS else base
+                cand = with_logit(models, cand, a2, b2, logit)
             e = evaluate(models, cand)
             log(f"  {key}={v}: {e:.4f} ({time.perf_counter() - t0:.0f} s)")
             if e < best - MARGIN:
                 best, o, adj, base = e, cand, a2, b2
-        log(f"  -> {key}={adj[key] if key in adj else getattr(o, key)} ({best:.4f})")
+        log(
+            f"  -> {key}={adj.get(key, 1.0) if key in ADJUST_KEYS else getattr(o, key)} ({best:.4f})"
+        )
     return o, adj, best
 
 
@@ -219,7 +310,7 @@ def fitted(o: DecomposeOptions) -> dict:
     return {k: getattr(o, k) for k in FITTED}
 
 
-def main(argv=None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--corpus", default="../shared/corpus")
     ap.add_argument("--out", default=str(OUT))
@@ -232,7 +323,39 @@ def main(argv=None) -> int:
         help="start from these options instead of the defaults, e.g. --set conc_scale=0.75"
         " (a variant's fit: write it elsewhere with --out)",
     )
-    args = ap.parse_args(argv)
+    ap.add_argument(
+        "--trajectory",
+        type=int,
+        default=0,
+        help="refit the regression N rounds on the pairs the second pass visits (DAgger)",
+    )
+    ap.add_argument("--depth", action="store_true", help="fit the hull depth's weight too")
+    ap.add_argument(
+        "--ri-labels", action="store_true", help="label and weight pairs by their RI change"
+    )
+    ap.add_argument(
+        "--grid", choices=("all", "logit"), default="all", help="logit: only shift and scales"
+    )
+    ap.add_argument("--no-loco", action="store_true", help="the train fit only")
+    return ap
+
+
+def _logit_grid(args) -> tuple[dict, list]:
+    """The logistic fit's settings (LOGIT's keys) and the grid of ``args``."""
+    logit = dict(
+        cols=(0, 1, 2, 3, 6) if args.depth else (0, 1, 2, 3),
+        trajectory=args.trajectory,
+        labels="ri" if args.ri_labels else "majority",
+    )
+    grid = GRID if args.grid == "all" else LOGIT_GRID
+    if args.depth:  # the depth's scale after the other scales
+        k = max(n for n, (key, _) in enumerate(grid) if key == "b3_scale") + 1
+        grid = grid[:k] + [("b6_scale", SCALES)] + grid[k:]
+    return logit, grid
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
     corpus = Path(args.corpus)
     index = json.loads((corpus / "psb-train" / "index.json").read_text())
     entries = [e for e in index if e.get("human_segmentations")]
@@ -245,6 +368,7 @@ def main(argv=None) -> int:
         print(msg, flush=True)
 
     start = DecomposeOptions(**parse_variant(",".join(args.set))[1])
+    logit, grid = _logit_grid(args)
     out = Path(args.out)
     if args.loco_only:
         res = json.loads(out.read_text())
@@ -252,17 +376,21 @@ def main(argv=None) -> int:
         adj = res["adjust"]
     else:
         log("train (all fitting models):")
-        o, adj, err = fit(models, start, GRID, log=log)
+        o, adj, err = fit(models, start, grid, log=log, logit=logit)
         o = dataclasses.replace(o, **THUMBNAILS)
         e2 = evaluate(models, o)
         log(f"with {THUMBNAILS} for the thumbnails: {e2:.4f}")
         res = dict(train=fitted(o), adjust=adj, train_ri_fit=round(err, 4), train_ri=round(e2, 4))
+        if logit != LOGIT or grid is not GRID:
+            res["logit"] = dict(logit, grid=args.grid)
         out.write_text(json.dumps(res, indent=1) + "\n")
+    if args.no_loco:
+        return 0
     res["loco"] = {}
     for cat in sorted({m.category for m in models}):
         log(f"without {cat}:")
         rest = [m for m in models if m.category != cat]
-        oc, _, err = fit(rest, o, LOCO_GRID, adj=adj, log=log)
+        oc, _, err = fit(rest, o, LOCO_GRID, adj=adj, log=log, logit=logit)
         res["loco"][cat] = dict(fitted(oc), fold_ri=round(err, 4))
         out.write_text(json.dumps(res, indent=1) + "\n")
     log(f"wrote {out}")

@@ -9,6 +9,8 @@ over the ``--rounds`` processes; prints one row per model (base s, this s,
 ratio) and the medians and maxima. ``--labels`` also decomposes every model
 of psb/ and psb-train/ with both trees and reports the models whose labels
 are not ``np.array_equal`` (a speed-up that must not change any label).
+``--set KEY=VALUE,...`` gives this tree's runs other options (an opt-in
+variant's cost), as bench_decompose.py's ``--joint`` variants.
 
     .venv/bin/python bench/time_decompose.py --corpus ../shared/corpus \\
         --base ../wt/speedbase --labels
@@ -38,10 +40,20 @@ def _models(corpus: Path, sets: tuple[str, ...]) -> list[Path]:
     return [f for s in sets for f in sorted((corpus / s / "off").glob("*.off"))]
 
 
-def worker(corpus: Path, out: Path, reps: int, labels: bool) -> None:
-    """In the tree on sys.path: per-model minimum times (json) and labels."""
+def worker(corpus: Path, out: Path, reps: int, labels: bool, opts: str = "") -> None:
+    """In the tree on sys.path: per-model minimum times (json) and labels,
+    with the options ``opts`` ('key=value,...'; '' the defaults)."""
+    from functools import partial
+
     from gltf_thumbs.stages.decompose.core import decompose
     from gltf_thumbs.stages.load import load_mesh
+
+    if opts:
+        from _decompose_joint import parse_variant
+
+        from gltf_thumbs.options import DecomposeOptions
+
+        decompose = partial(decompose, options=DecomposeOptions(**parse_variant(opts)[1]))
 
     times = {}
     for f in sorted(_models(corpus, ("psb",)), key=lambda p: int(p.stem)):
@@ -64,11 +76,11 @@ def worker(corpus: Path, out: Path, reps: int, labels: bool) -> None:
         np.savez(out / "labels.npz", **{k.replace("/", "_"): v for k, v in lab.items()})
 
 
-def _run(tree: Path, corpus: Path, out: Path, reps: int, labels: bool) -> dict:
+def _run(tree: Path, corpus: Path, out: Path, reps: int, labels: bool, opts: str = "") -> dict:
     out.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, PYTHONPATH=str(tree))
     cmd = [sys.executable, __file__, "--worker", str(out), "--corpus", str(corpus)]
-    cmd += ["--reps", str(reps)] + (["--labels"] if labels else [])
+    cmd += ["--reps", str(reps)] + (["--labels"] if labels else []) + ["--set", opts]
     subprocess.run(cmd, env=env, check=True)
     return json.loads((out / "times.json").read_text())
 
@@ -88,10 +100,11 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--labels", action="store_true")
+    ap.add_argument("--set", default="", help="this tree's options, e.g. part_logit=a;b;c")
     ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.worker:
-        return worker(a.corpus, a.worker, a.reps, a.labels)
+        return worker(a.corpus, a.worker, a.reps, a.labels, a.set)
     if a.base is None or not (a.corpus / "psb" / "off").is_dir():
         sys.exit("error: --base TREE and a --corpus with psb/off are needed")
     tmp = Path(tempfile.mkdtemp(prefix="time_decompose_"))
@@ -99,7 +112,7 @@ def main() -> None:
     for i in range(a.rounds):
         first = a.labels and i == 0
         base.append(_run(a.base.resolve(), a.corpus, tmp / f"base{i}", a.reps, first))
-        new.append(_run(HERE, a.corpus, tmp / f"new{i}", a.reps, first))
+        new.append(_run(HERE, a.corpus, tmp / f"new{i}", a.reps, first, a.set))
     mb = {k: min(r[k] for r in base) for k in base[0]}
     mn = {k: min(r[k] for r in new) for k in base[0]}
     ratio = {k: mn[k] / mb[k] for k in mb}

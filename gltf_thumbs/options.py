@@ -78,7 +78,8 @@ class DecomposeOptions:
     merge_cost: float = 0.3  # never merge across a boundary dearer than this
     adaptive: float = 0.0007  # FH-style test, tolerance adaptive / area share
     # second pass over whole regions: merge while
-    # b0 + b1 log(neck) + b2 concavity + b3 share > 0 (() turns it off; fitted)
+    # b0 + b1 log(neck) + b2 concavity + b3 share > 0 (() turns it off; fitted);
+    # opt-in, not taken (decompose.md): a 7th weight b6 x log hull depth
     part_logit: tuple = (-0.329, 0.424, -3.143, -0.143)
     # third pass: two regions, neither the main body, whose boundary has no
     # concave crease (mean concavity < tube_conc) and where the thickness goes

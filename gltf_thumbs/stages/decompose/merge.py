@@ -222,16 +222,21 @@ def pair_stats(pg: PatchGraph, reg: np.ndarray):
     return uk // R, uk % R, Lp, Kp, perim
 
 
-def pair_features(pg: PatchGraph, reg: np.ndarray, lt: np.ndarray | None = None):
+def pair_features(
+    pg: PatchGraph, reg: np.ndarray, lt: np.ndarray | None = None, depth: bool = False
+):
     """Adjacent region pairs of ``reg`` (p,) (regions numbered 0..R-1): (i,
     j (n,) with i < j, X (n, 6) with the columns 1, log neck, conc, share,
-    dthick, size of ``merge_parts``). ``lt`` (p,): area x log thickness per
+    dthick, size of ``merge_parts``; with ``depth`` (n, 7), the seventh the
+    log hull depth, ``hull_depth``). ``lt`` (p,): area x log thickness per
     patch (dthick is 0 without it)."""
     R = int(reg.max()) + 1
     area = np.bincount(reg, weights=pg.area, minlength=R)
     i, j, L, K, perim = pair_stats(pg, reg)
     small = np.where(area[i] < area[j], i, j)
-    X = np.zeros((len(i), 6))
+    X = np.zeros((len(i), 7 if depth else 6))
+    if depth:
+        X[:, 6] = hull_depth(pg, reg, i, j, L, area[small])
     X[:, 0] = 1.0
     X[:, 1] = np.log(np.maximum(L / np.sqrt(np.maximum(area[small], 1e-300)), 1e-12))
     X[:, 2] = K / np.maximum(L, 1e-300)
@@ -241,6 +246,42 @@ def pair_features(pg: PatchGraph, reg: np.ndarray, lt: np.ndarray | None = None)
         X[:, 4] = np.abs(mlt[i] - mlt[j])
     X[:, 5] = np.log(np.maximum(area[small] / float(pg.area.sum()), 1e-12))
     return i, j, X
+
+
+def _directions(n: int = 64) -> np.ndarray:
+    """(n, 3) unit vectors spread over the sphere (a Fibonacci lattice)."""
+    k = np.arange(n) + 0.5
+    z = 1 - 2 * k / n
+    phi = np.pi * (1 + 5**0.5) * k
+    r = np.sqrt(1 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+_DIRS = _directions()
+
+
+def hull_depth(pg, reg, i, j, L, small_area) -> np.ndarray:
+    """(n,) log(depth + 0.01) of the region pairs (i, j) with boundary
+    lengths L and smaller areas ``small_area``: depth = the boundary-length
+    weighted distance of the boundary's patch centroids inside the convex
+    hull of both regions' patch centroids (the hull as the 64 half-spaces of
+    its support along ``_DIRS``), over sqrt(smaller area). A limb meets its
+    body inside their union's hull, two halves of one convex sheet on it."""
+    R = int(reg.max()) + 1
+    D = pg.centroid @ _DIRS.T  # (p, 64) support of each patch
+    order = np.argsort(reg, kind="stable")
+    S = np.maximum.reduceat(D[order], np.searchsorted(reg[order], np.arange(R)), axis=0)
+    a, b = reg[pg.ea], reg[pg.eb]
+    x = np.flatnonzero(a != b)
+    lo, hi = np.minimum(a[x], b[x]), np.maximum(a[x], b[x])
+    pair = np.searchsorted(i * R + j, lo * R + hi)
+    U = np.maximum(S[lo], S[hi])
+    da = (U - D[pg.ea[x]]).min(axis=1)
+    db = (U - D[pg.eb[x]]).min(axis=1)
+    w = pg.length[x] * 0.5
+    dep = np.bincount(pair, weights=w * (np.maximum(da, 0) + np.maximum(db, 0)), minlength=len(i))
+    dep = dep / np.maximum(L, 1e-300) / np.sqrt(np.maximum(small_area, 1e-300))
+    return np.log(dep + 0.01)
 
 
 def merge_parts(
@@ -256,19 +297,22 @@ def merge_parts(
               scale of parts where ``conc_scale`` is on: ``pg.kappa2``);
       share = the fraction of P's perimeter that borders B;
       dthick = |mean log thickness of P - of B| (needs ``thick``);
-      size  = log of P's share of the total area.
-    score = b0 + b1 log(neck) + b2 conc + b3 share + b4 dthick + b5 size,
-    with (b0..b5) = ``o.part_logit`` (missing weights are 0), fitted by
-    bench/fit_decompose.py. The best-scoring pair is merged first, then the
-    features are computed again.
+      size  = log of P's share of the total area;
+    depth = log hull depth (``hull_depth``; computed only where b6 != 0).
+    score = b0 + b1 log(neck) + b2 conc + b3 share + b4 dthick + b5 size
+    + b6 depth, with (b0..b6) = ``o.part_logit`` (missing weights are 0),
+    fitted by bench/fit_decompose.py. The best-scoring pair is merged first,
+    then the features are computed again.
     """
     reg = np.unique(reg, return_inverse=True)[1].ravel()
-    b = np.array(tuple(o.part_logit) + (0.0,) * (6 - len(o.part_logit)))[:6]
+    depth = len(o.part_logit) > 6 and o.part_logit[6] != 0
+    n = 7 if depth else 6
+    b = np.array(tuple(o.part_logit) + (0.0,) * (n - len(o.part_logit)))[:n]
     lt = np.log(np.maximum(thick, 1e-300)) * pg.area if thick is not None else None
     while True:
         if int(reg.max()) == 0:
             return reg
-        i, j, X = pair_features(pg, reg, lt)
+        i, j, X = pair_features(pg, reg, lt, depth)
         if i.size == 0:
             return reg
         score = X @ b

@@ -1,0 +1,65 @@
+"""bench/fit_decompose.py's pairs on one psb-train model: the states the
+second pass visits (``--trajectory``) start at the first pass's pairs and
+follow ``merge_parts``; the RI labels (``--ri-labels``) are what a merge
+does to the Rand Index error.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from bench_decompose import rand_index_error  # bench/ is on pytest's pythonpath
+from fit_decompose import Model
+from helpers import CORPUS
+
+from gltf_thumbs.options import DecomposeOptions
+from gltf_thumbs.stages.decompose.merge import _join, merge_parts, pair_features
+
+pytestmark = pytest.mark.skipif(
+    not (CORPUS / "psb-train" / "index.json").is_file(),
+    reason=f"corpus not found at {CORPUS} (set GLTF_THUMBS_CORPUS)",
+)
+
+
+@pytest.fixture(scope="module")
+def cup():
+    index = json.loads((CORPUS / "psb-train" / "index.json").read_text())
+    entry = next(e for e in index if e["path"].endswith("/23.off"))
+    return Model(CORPUS, entry)
+
+
+def test_visited_states_follow_the_second_pass(cup):
+    o = DecomposeOptions()
+    X0, y0, w0 = cup.pairs(o)
+    X, y, w = cup.visited(o)
+    np.testing.assert_array_equal(X[: len(X0)], X0)  # the first state: the first pass's pairs
+    np.testing.assert_array_equal(y[: len(y0)], y0)
+    np.testing.assert_array_equal(w[: len(w0)], w0)
+    s = cup.surface(o)
+    first = np.unique(cup.first(o), return_inverse=True)[1].ravel()
+    merged = len(np.unique(first)) - len(np.unique(merge_parts(s.pg, first, o, s.thick)))
+    assert merged >= 1
+    # one state per merge, and the one it stops at: the pairs of each are new rows
+    assert len(np.unique(X, axis=0)) > len(X0)
+    assert len(X) >= len(X0) + merged  # a merge leaves at least one pair to score
+
+
+def test_ri_labels_are_the_rand_index_change(cup):
+    o = DecomposeOptions()
+    s = cup.surface(o)
+    assert s.parent is None and len(s.g0.keep) == len(cup.mesh.faces)  # faces = input faces
+    reg = np.unique(cup.first(o), return_inverse=True)[1].ravel()
+    i, j, X = pair_features(s.pg, reg)
+    _, y, w = cup._ri_labelled(s, reg, i, j, X)
+    lab = np.empty(len(cup.mesh.faces), np.int64)
+
+    def err(r):
+        lab[s.g0.keep] = r[s.patch]
+        return np.mean([rand_index_error(lab, h) for h in cup.segs])
+
+    e0 = err(reg)
+    for k in range(min(len(i), 6)):
+        d = err(_join(reg.copy(), int(i[k]), int(j[k]))) - e0
+        assert d == pytest.approx(-w[k] if y[k] else w[k], abs=1e-9)
