@@ -11,7 +11,8 @@ import numpy as np
 from meshes import sd_capsule, sd_sphere, surface_nets
 
 from gltf_thumbs.options import DecomposeOptions
-from gltf_thumbs.stages.decompose.merge import merge_parts, pair_features
+from gltf_thumbs.stages.decompose.hull import hull_depth
+from gltf_thumbs.stages.decompose.merge import _join, merge_parts, pair_features
 from gltf_thumbs.stages.decompose.patches import patch_graph, patches
 from gltf_thumbs.stages.decompose.prepare import prepare
 from gltf_thumbs.types import Mesh
@@ -55,3 +56,23 @@ def test_depth_weight_decides_merge():
     # without the depth's weight, the same weights merge nothing
     o0 = dataclasses.replace(o, part_logit=(-3.0, 0, 0, 0, 0, 0, 0.0))
     np.testing.assert_array_equal(merge_parts(pg, reg, o0), reg)
+
+
+def test_depth_cache_gives_the_same_depths():
+    """The cache of one merge pass: after a merge, the pairs it left alone
+    come from the cache, the others are measured; the same numbers as
+    measuring all of them."""
+    pg, reg = _sphere_limb()
+    cache: dict = {}
+    i, j, X = pair_features(pg, reg, depth=True, cache=cache)
+    assert len(cache) == 1 + len(i)  # the directions' supports and each pair
+    reg2 = _join(reg.copy(), 0, 1)  # the halves merged: one new pair, (body, limb)
+    i2, j2, X2 = pair_features(pg, reg2, depth=True, cache=cache)
+    _, _, X0 = pair_features(pg, reg2, depth=True)
+    np.testing.assert_array_equal(X2, X0)
+    assert len(cache) == 2 + len(i)
+    # a cached pair is not measured again (its key holds both regions' sets)
+    key = next(k for k in cache if k != "D")
+    cache[key] = 123.0
+    again = hull_depth(pg, reg, i, j, np.ones(len(i)), np.ones(len(i)), cache)
+    assert 123.0 in again.tolist()

@@ -17,6 +17,7 @@ from itertools import repeat
 import numpy as np
 
 from ...options import DecomposeOptions
+from .hull import hull_depth
 from .patches import PatchGraph
 
 
@@ -223,20 +224,24 @@ def pair_stats(pg: PatchGraph, reg: np.ndarray):
 
 
 def pair_features(
-    pg: PatchGraph, reg: np.ndarray, lt: np.ndarray | None = None, depth: bool = False
+    pg: PatchGraph,
+    reg: np.ndarray,
+    lt: np.ndarray | None = None,
+    depth: bool = False,
+    cache: dict | None = None,
 ):
     """Adjacent region pairs of ``reg`` (p,) (regions numbered 0..R-1): (i,
     j (n,) with i < j, X (n, 6) with the columns 1, log neck, conc, share,
     dthick, size of ``merge_parts``; with ``depth`` (n, 7), the seventh the
-    log hull depth, ``hull_depth``). ``lt`` (p,): area x log thickness per
-    patch (dthick is 0 without it)."""
+    log hull depth, ``hull_depth``, with its ``cache``). ``lt`` (p,): area x
+    log thickness per patch (dthick is 0 without it)."""
     R = int(reg.max()) + 1
     area = np.bincount(reg, weights=pg.area, minlength=R)
     i, j, L, K, perim = pair_stats(pg, reg)
     small = np.where(area[i] < area[j], i, j)
     X = np.zeros((len(i), 7 if depth else 6))
     if depth:
-        X[:, 6] = hull_depth(pg, reg, i, j, L, area[small])
+        X[:, 6] = hull_depth(pg, reg, i, j, L, area[small], cache)
     X[:, 0] = 1.0
     X[:, 1] = np.log(np.maximum(L / np.sqrt(np.maximum(area[small], 1e-300)), 1e-12))
     X[:, 2] = K / np.maximum(L, 1e-300)
@@ -246,42 +251,6 @@ def pair_features(
         X[:, 4] = np.abs(mlt[i] - mlt[j])
     X[:, 5] = np.log(np.maximum(area[small] / float(pg.area.sum()), 1e-12))
     return i, j, X
-
-
-def _directions(n: int = 64) -> np.ndarray:
-    """(n, 3) unit vectors spread over the sphere (a Fibonacci lattice)."""
-    k = np.arange(n) + 0.5
-    z = 1 - 2 * k / n
-    phi = np.pi * (1 + 5**0.5) * k
-    r = np.sqrt(1 - z * z)
-    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
-
-
-_DIRS = _directions()
-
-
-def hull_depth(pg, reg, i, j, L, small_area) -> np.ndarray:
-    """(n,) log(depth + 0.01) of the region pairs (i, j) with boundary
-    lengths L and smaller areas ``small_area``: depth = the boundary-length
-    weighted distance of the boundary's patch centroids inside the convex
-    hull of both regions' patch centroids (the hull as the 64 half-spaces of
-    its support along ``_DIRS``), over sqrt(smaller area). A limb meets its
-    body inside their union's hull, two halves of one convex sheet on it."""
-    R = int(reg.max()) + 1
-    D = pg.centroid @ _DIRS.T  # (p, 64) support of each patch
-    order = np.argsort(reg, kind="stable")
-    S = np.maximum.reduceat(D[order], np.searchsorted(reg[order], np.arange(R)), axis=0)
-    a, b = reg[pg.ea], reg[pg.eb]
-    x = np.flatnonzero(a != b)
-    lo, hi = np.minimum(a[x], b[x]), np.maximum(a[x], b[x])
-    pair = np.searchsorted(i * R + j, lo * R + hi)
-    U = np.maximum(S[lo], S[hi])
-    da = (U - D[pg.ea[x]]).min(axis=1)
-    db = (U - D[pg.eb[x]]).min(axis=1)
-    w = pg.length[x] * 0.5
-    dep = np.bincount(pair, weights=w * (np.maximum(da, 0) + np.maximum(db, 0)), minlength=len(i))
-    dep = dep / np.maximum(L, 1e-300) / np.sqrt(np.maximum(small_area, 1e-300))
-    return np.log(dep + 0.01)
 
 
 def merge_parts(
@@ -309,10 +278,11 @@ def merge_parts(
     n = 7 if depth else 6
     b = np.array(tuple(o.part_logit) + (0.0,) * (n - len(o.part_logit)))[:n]
     lt = np.log(np.maximum(thick, 1e-300)) * pg.area if thick is not None else None
+    cache: dict = {}
     while True:
         if int(reg.max()) == 0:
             return reg
-        i, j, X = pair_features(pg, reg, lt, depth)
+        i, j, X = pair_features(pg, reg, lt, depth, cache)
         if i.size == 0:
             return reg
         score = X @ b
