@@ -52,11 +52,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _decompose_joint import parse_variant  # noqa: E402
+from _decompose_pairs import majority, policy, ri_change, walk  # noqa: E402
 from bench_decompose import rand_index_error, read_seg  # noqa: E402
 
 from gltf_thumbs.options import DecomposeOptions  # noqa: E402
 from gltf_thumbs.stages.decompose.core import face_labels, merge_regions, surface  # noqa: E402
-from gltf_thumbs.stages.decompose.merge import _join, merge_patches, pair_features  # noqa: E402
+from gltf_thumbs.stages.decompose.merge import merge_patches, pair_features  # noqa: E402
 from gltf_thumbs.stages.load import load_mesh  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "fit_decompose.json"
@@ -151,69 +152,28 @@ class Model:
 
     def pairs(self, o: DecomposeOptions, depth: bool = False, ri: bool = False):
         """(X (n, 6), y (n,) humans say one part, w (n,)) over the adjacent
-        first-pass region pairs (X (n, 7) with ``depth``)."""
-        s = self.surface(o)
-        reg = np.unique(self.first(o), return_inverse=True)[1].ravel()
-        lt = np.log(np.maximum(s.thick, 1e-300)) * s.pg.area
-        lab = self._ri_labelled if ri else self._labelled
-        return lab(s, reg, *pair_features(s.pg, reg, lt, depth))
+        first-pass region pairs (X (n, 7) with ``depth``; y and w by
+        ``ri_change`` with ``ri``, else ``majority``)."""
+        s, reg, lt = self._start(o)
+        return self._label(s, ri)(reg, *pair_features(s.pg, reg, lt, depth))
 
     def visited(self, o: DecomposeOptions, depth: bool = False, ri: bool = False):
         """The pairs (X, y, w as ``pairs``) at every state the second pass
         visits with ``o.part_logit``: the first-pass regions, then after
         each merge (``merge.merge_parts``'s loop), to the state it stops at."""
-        s = self.surface(o)
-        reg = np.unique(self.first(o), return_inverse=True)[1].ravel()
-        lt = np.log(np.maximum(s.thick, 1e-300)) * s.pg.area
-        n = 7 if depth else 6
-        b = np.array(tuple(o.part_logit) + (0.0,) * n)[:n]
-        out = []
-        while int(reg.max()) > 0:
-            i, j, X = pair_features(s.pg, reg, lt, depth)
-            if i.size == 0:
-                break
-            out.append((self._ri_labelled if ri else self._labelled)(s, reg, i, j, X))
-            score = X @ b
-            k = int(np.argmax(score))
-            if score[k] <= 0:
-                break
-            reg = _join(reg, int(i[k]), int(j[k]))
+        s, reg, lt = self._start(o)
+        choose = policy(o.part_logit, 7 if depth else 6)
+        out, _ = walk(s, reg, lt, depth, self._label(s, ri), choose)
         return tuple(np.concatenate([d[c] for d in out]) for c in range(3)) if out else None
 
-    def _labelled(self, s, reg, i, j, X):
-        """X with the humans' answer for each pair (i, j) of regions ``reg``
-        (the majority of the segmentations put both mostly in one segment)
-        and its weight (the smaller region's share of the area)."""
-        R = int(reg.max()) + 1
-        src = s.g0.keep[s.parent] if s.parent is not None else s.g0.keep
-        fr = reg[s.patch]
-        votes = np.zeros(len(i))
-        for h in self.segs:
-            hl = np.unique(h, return_inverse=True)[1].ravel()[src]
-            H = int(hl.max()) + 1
-            ov = np.bincount(fr * H + hl, weights=s.g.area, minlength=R * H).reshape(R, H)
-            maj = ov.argmax(axis=1)
-            votes += maj[i] == maj[j]
-        area = np.bincount(reg, weights=s.pg.area, minlength=R) / s.pg.area.sum()
-        return X, votes * 2 >= len(self.segs), np.minimum(area[i], area[j])
+    def _start(self, o: DecomposeOptions):
+        s = self.surface(o)
+        reg = np.unique(self.first(o), return_inverse=True)[1].ravel()
+        return s, reg, np.log(np.maximum(s.thick, 1e-300)) * s.pg.area
 
-    def _ri_labelled(self, s, reg, i, j, X):
-        """X with what merging each pair (i, j) does to the Rand Index error
-        (mean over the segmentations): y = merging lowers it (the humans put
-        at least half of the face pairs across the boundary in one segment),
-        w = by how much (|pairs across - 2 x those joined| over all pairs)."""
-        R = int(reg.max()) + 1
-        src = s.g0.keep[s.parent] if s.parent is not None else s.g0.keep
-        fr = reg[s.patch]
-        n = np.bincount(fr, minlength=R).astype(float)
-        joined = np.zeros(len(i))
-        for h in self.segs:
-            hl = np.unique(h, return_inverse=True)[1].ravel()[src]
-            H = int(hl.max()) + 1
-            c = np.bincount(fr * H + hl, minlength=R * H).reshape(R, H).astype(float)
-            joined += (c[i] * c[j]).sum(axis=1) / len(self.segs)
-        gain = 2 * joined - n[i] * n[j]
-        return X, gain >= 0, np.abs(gain) / (len(fr) * (len(fr) - 1) / 2)
+    def _label(self, s, ri: bool):
+        f = ri_change if ri else majority
+        return lambda reg, i, j, X: f(self.segs, s, reg, i, j, X)
 
 
 def fit_logit(models: list[Model], o: DecomposeOptions, logit=None, adj=None):

@@ -1,7 +1,8 @@
 """bench/fit_decompose.py's pairs on one psb-train model: the states the
 second pass visits (``--trajectory``) start at the first pass's pairs and
 follow ``merge_parts``; the RI labels (``--ri-labels``) are what a merge
-does to the Rand Index error.
+does to the Rand Index error; the oracle pass (bench/oracle_decompose.py)
+lowers it at every merge.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ import json
 
 import numpy as np
 import pytest
+from _decompose_pairs import oracle, ri_change, walk
 from bench_decompose import rand_index_error  # bench/ is on pytest's pythonpath
 from fit_decompose import Model
 from helpers import CORPUS
@@ -52,7 +54,7 @@ def test_ri_labels_are_the_rand_index_change(cup):
     assert s.parent is None and len(s.g0.keep) == len(cup.mesh.faces)  # faces = input faces
     reg = np.unique(cup.first(o), return_inverse=True)[1].ravel()
     i, j, X = pair_features(s.pg, reg)
-    _, y, w = cup._ri_labelled(s, reg, i, j, X)
+    _, y, w = ri_change(cup.segs, s, reg, i, j, X)
     lab = np.empty(len(cup.mesh.faces), np.int64)
 
     def err(r):
@@ -63,3 +65,18 @@ def test_ri_labels_are_the_rand_index_change(cup):
     for k in range(min(len(i), 6)):
         d = err(_join(reg.copy(), int(i[k]), int(j[k]))) - e0
         assert d == pytest.approx(-w[k] if y[k] else w[k], abs=1e-9)
+
+
+def test_oracle_lowers_the_error_at_every_merge(cup):
+    o = DecomposeOptions()
+    s = cup.surface(o)
+    reg = np.unique(cup.first(o), return_inverse=True)[1].ravel()
+    lab = np.empty(len(cup.mesh.faces), np.int64)
+
+    def err(r):
+        lab[s.g0.keep] = r[s.patch]
+        return np.mean([rand_index_error(lab, h) for h in cup.segs])
+
+    states, last = walk(s, reg, None, False, lambda r, i, j, X: err(r), oracle(cup.segs, s))
+    assert len(states) >= 2 and all(b < a for a, b in zip(states, states[1:]))
+    assert err(last) == pytest.approx(states[-1])
