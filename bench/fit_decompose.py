@@ -33,8 +33,8 @@ Variants (measured, not taken; docs/decisions/decompose.md, "A trajectory-aware
 fit"): ``--trajectory N`` refits the regression N rounds on the pairs of every
 state the second pass visits with the weights so far (DAgger); ``--ri-labels``
 labels and weights a pair by what merging it does to the Rand Index error;
-``--depth`` adds the hull depth (a seventh weight); ``--grid logit`` sweeps
-only the shift and scales.
+``--depth`` adds the hull depth (a seventh weight), ``--cols`` any columns of
+``pair_features``; ``--grid logit`` sweeps only the shift and scales.
 """
 
 from __future__ import annotations
@@ -83,9 +83,15 @@ SHIFTS = [-2.0, -1.5, -1.0, -0.75, -0.5, -0.25, 0.0, 0.25]
 SCALES = [0.5, 0.75, 1.0, 1.25, 1.5, 2.0]
 # the logistic fit's adjustments: b0 + b0_shift, bk x bk_scale (k = 1, 2, 3)
 ADJUST = {"b0_shift": 0.0, "b1_scale": 1.0, "b2_scale": 1.0, "b3_scale": 1.0}
-ADJUST_KEYS = tuple(ADJUST) + ("b6_scale",)  # b6: the hull depth (--depth)
+
+
+def _adjusts(key: str) -> bool:
+    """An adjustment of the logistic fit (b0_shift, bk_scale for any column k)."""
+    return key == "b0_shift" or (key[0] == "b" and key.endswith("_scale") and key[1:-6].isdigit())
+
+
 # the logistic fit: its columns of pair_features, DAgger rounds (--trajectory)
-# and its labels: "majority" (Model._labelled) or "ri" (Model._ri_labelled)
+# and its labels: "majority" or "ri" (_decompose_pairs.majority, ri_change)
 LOGIT = {"cols": (0, 1, 2, 3), "trajectory": 0, "labels": "majority"}
 GRID = [
     ("b0_shift", SHIFTS),
@@ -111,7 +117,7 @@ MARGIN = 1e-4
 THUMBNAILS = {"tube_thick": 4.0}
 FITTED = ("part_logit",) + tuple(dict.fromkeys(k for k, _ in GRID if k not in ADJUST))
 # --grid logit: only the logistic fit's shift and scales (the other values
-# stay the start's); with --depth also the depth's scale
+# stay the start's); with more columns (--cols, --depth) their scales too
 LOGIT_GRID = [(k, v) for k, v in GRID if k in ADJUST]
 
 
@@ -246,10 +252,10 @@ def fit(models: list[Model], start: DecomposeOptions, grid, adj=None, log=print,
     log(f"  start {best:.4f} logistic fit {base}, part_logit={o.part_logit}")
     for key, values in grid:
         for v in values:
-            if v == (adj.get(key, 1.0) if key in ADJUST_KEYS else getattr(o, key)):
+            if v == (adj.get(key, 1.0) if _adjusts(key) else getattr(o, key)):
                 continue
             t0 = time.perf_counter()
-            if key in ADJUST_KEYS:
+            if _adjusts(key):
                 a2, b2 = {**adj, key: v}, base
                 cand = with_logit(models, o, a2, base, logit)
             else:
@@ -260,9 +266,7 @@ def fit(models: list[Model], start: DecomposeOptions, grid, adj=None, log=print,
             log(f"  {key}={v}: {e:.4f} ({time.perf_counter() - t0:.0f} s)")
             if e < best - MARGIN:
                 best, o, adj, base = e, cand, a2, b2
-        log(
-            f"  -> {key}={adj.get(key, 1.0) if key in ADJUST_KEYS else getattr(o, key)} ({best:.4f})"
-        )
+        log(f"  -> {key}={adj.get(key, 1.0) if _adjusts(key) else getattr(o, key)} ({best:.4f})")
     return o, adj, best
 
 
@@ -291,6 +295,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--depth", action="store_true", help="fit the hull depth's weight too")
     ap.add_argument(
+        "--cols", default="0,1,2,3", help="the columns of pair_features to fit (--depth adds 6)"
+    )
+    ap.add_argument(
         "--ri-labels", action="store_true", help="label and weight pairs by their RI change"
     )
     ap.add_argument(
@@ -302,15 +309,17 @@ def _parser() -> argparse.ArgumentParser:
 
 def _logit_grid(args) -> tuple[dict, list]:
     """The logistic fit's settings (LOGIT's keys) and the grid of ``args``."""
+    cols = tuple(int(c) for c in args.cols.split(","))
     logit = dict(
-        cols=(0, 1, 2, 3, 6) if args.depth else (0, 1, 2, 3),
+        cols=cols + (6,) if args.depth and 6 not in cols else cols,
         trajectory=args.trajectory,
         labels="ri" if args.ri_labels else "majority",
     )
     grid = GRID if args.grid == "all" else LOGIT_GRID
-    if args.depth:  # the depth's scale after the other scales
-        k = max(n for n, (key, _) in enumerate(grid) if key == "b3_scale") + 1
-        grid = grid[:k] + [("b6_scale", SCALES)] + grid[k:]
+    k = max(n for n, (key, _) in enumerate(grid) if key == "b3_scale") + 1
+    more = [(f"b{c}_scale", SCALES) for c in logit["cols"] if c > 3]
+    if more:  # their scales after the others
+        grid = grid[:k] + more + grid[k:]
     return logit, grid
 
 
