@@ -34,7 +34,9 @@ fit"): ``--trajectory N`` refits the regression N rounds on the pairs of every
 state the second pass visits with the weights so far (DAgger); ``--ri-labels``
 labels and weights a pair by what merging it does to the Rand Index error;
 ``--depth`` adds the hull depth (a seventh weight), ``--cols`` any columns of
-``pair_features``; ``--grid logit`` sweeps only the shift and scales.
+``pair_features``; ``--grid logit`` sweeps only the shift and scales;
+``--rough-alphas A,B,..`` first picks the ``rough_alpha`` whose own logistic
+fit (``_choose_alpha``) scores best (``merge.second_pass_graph``).
 """
 
 from __future__ import annotations
@@ -57,7 +59,11 @@ from bench_decompose import rand_index_error, read_seg  # noqa: E402
 
 from gltf_thumbs.options import DecomposeOptions  # noqa: E402
 from gltf_thumbs.stages.decompose.core import face_labels, merge_regions, surface  # noqa: E402
-from gltf_thumbs.stages.decompose.merge import merge_patches, pair_features  # noqa: E402
+from gltf_thumbs.stages.decompose.merge import (  # noqa: E402
+    merge_patches,
+    pair_features,
+    second_pass_graph,
+)
 from gltf_thumbs.stages.load import load_mesh  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "fit_decompose.json"
@@ -79,6 +85,7 @@ SURFACE_KEYS = (
     "conc_scale_first",
 )
 FIRST_KEYS = SURFACE_KEYS + ("w_thick", "small_region", "small_power", "merge_cost", "adaptive")
+REFIT_KEYS = FIRST_KEYS + ("rough_alpha", "rough_ref")  # the regression is fitted again
 SHIFTS = [-2.0, -1.5, -1.0, -0.75, -0.5, -0.25, 0.0, 0.25]
 SCALES = [0.5, 0.75, 1.0, 1.25, 1.5, 2.0]
 # the logistic fit's adjustments: b0 + b0_shift, bk x bk_scale (k = 1, 2, 3)
@@ -113,9 +120,11 @@ MARGIN = 1e-4
 # the joint objective (docs/decisions/decompose.md): after the RI fit, values
 # the thumbnails need. tube_thick 2 fitted 0.0026 better than 4 on psb-train
 # (0.1076 / 0.1102), within one model's flip, and cuts the generated mug's
-# ring handle in two (tests/test_decompose.py); 4 keeps it one part.
-THUMBNAILS = {"tube_thick": 4.0}
-FITTED = ("part_logit",) + tuple(dict.fromkeys(k for k, _ in GRID if k not in ADJUST))
+# ring handle in two (tests/test_decompose.py); 4 keeps it one part; tube_conc
+# 0.02 each generated tentacle (a rough_alpha fit turns the third pass off).
+THUMBNAILS = {"tube_thick": 4.0, "tube_conc": 0.02}
+FITTED = ("part_logit", "rough_alpha")
+FITTED += tuple(dict.fromkeys(k for k, _ in GRID if k not in ADJUST))
 # --grid logit: only the logistic fit's shift and scales (the other values
 # stay the start's); with more columns (--cols, --depth) their scales too
 LOGIT_GRID = [(k, v) for k, v in GRID if k in ADJUST]
@@ -173,9 +182,11 @@ class Model:
         return tuple(np.concatenate([d[c] for d in out]) for c in range(3)) if out else None
 
     def _start(self, o: DecomposeOptions):
+        """The surface as the second pass sees it, first-pass regions, lt."""
         s = self.surface(o)
         reg = np.unique(self.first(o), return_inverse=True)[1].ravel()
-        return s, reg, np.log(np.maximum(s.thick, 1e-300)) * s.pg.area
+        lt = np.log(np.maximum(s.thick, 1e-300)) * s.pg.area
+        return dataclasses.replace(s, pg=second_pass_graph(s.pg, o)), reg, lt
 
     def _label(self, s, ri: bool):
         f = ri_change if ri else majority
@@ -260,7 +271,7 @@ def fit(models: list[Model], start: DecomposeOptions, grid, adj=None, log=print,
                 cand = with_logit(models, o, a2, base, logit)
             else:
                 a2, cand = adj, dataclasses.replace(o, **{key: v})
-                b2 = fit_logit(models, cand, logit, a2) if key in FIRST_KEYS else base
+                b2 = fit_logit(models, cand, logit, a2) if key in REFIT_KEYS else base
                 cand = with_logit(models, cand, a2, b2, logit)
             e = evaluate(models, cand)
             log(f"  {key}={v}: {e:.4f} ({time.perf_counter() - t0:.0f} s)")
@@ -304,6 +315,7 @@ def _parser() -> argparse.ArgumentParser:
         "--grid", choices=("all", "logit"), default="all", help="logit: only shift and scales"
     )
     ap.add_argument("--no-loco", action="store_true", help="the train fit only")
+    ap.add_argument("--rough-alphas", default="", help="pick rough_alpha first, e.g. 0,0.75,1")
     return ap
 
 
@@ -339,6 +351,9 @@ def main(argv=None) -> int:
     start = DecomposeOptions(**parse_variant(",".join(args.set))[1])
     logit, grid = _logit_grid(args)
     out = Path(args.out)
+    if args.rough_alphas and not args.loco_only:
+        alphas = [float(a) for a in args.rough_alphas.split(",")]
+        start = _choose_alpha(models, start, alphas, log)
     if args.loco_only:
         res = json.loads(out.read_text())
         o = dataclasses.replace(start, **_tuples(res["train"]))
@@ -364,6 +379,16 @@ def main(argv=None) -> int:
         out.write_text(json.dumps(res, indent=1) + "\n")
     log(f"wrote {out}")
     return 0
+
+
+def _choose_alpha(models, start: DecomposeOptions, alphas, log) -> DecomposeOptions:
+    """``start`` with the ``rough_alpha`` of ``alphas`` whose own logistic
+    fit (the regression, then LOGIT_GRID) scores best on ``models``."""
+    opt = {a: dataclasses.replace(start, rough_alpha=a) for a in alphas}
+    scores = {a: fit(models, opt[a], LOGIT_GRID, log=log)[2] for a in alphas}
+    best = min(alphas, key=lambda a: (scores[a], a))
+    log("rough_alpha " + ", ".join(f"{a}: {e:.4f}" for a, e in scores.items()) + f" -> {best}")
+    return dataclasses.replace(start, rough_alpha=best)
 
 
 def _tuples(d: dict) -> dict:

@@ -81,6 +81,11 @@ class DecomposeOptions:
     # b0 + b1 log(neck) + b2 concavity + b3 share > 0 (() turns it off; fitted);
     # opt-in, not taken (decompose.md): a 7th weight b6 x log hull depth
     part_logit: tuple = (-0.329, 0.424, -3.143, -0.143)
+    # ... opt-in, not taken (decompose.md, "Concavity over the model's
+    # roughness"): its concavity over (roughness / rough_ref) ** rough_alpha,
+    # roughness = the mean concavity of all patch boundaries (0 = off)
+    rough_alpha: float = 0.0
+    rough_ref: float = 0.01
     # third pass: two regions, neither the main body, whose boundary has no
     # concave crease (mean concavity < tube_conc) and where the thickness goes
     # on (ratio under tube_thick) are one limb cut across (0 turns it off)

@@ -11,6 +11,7 @@ on). Each returns (p,) region of each patch. See docs/decisions/decompose.md.
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 from itertools import repeat
 
@@ -253,6 +254,25 @@ def pair_features(
     return i, j, X
 
 
+def roughness(pg: PatchGraph) -> float:
+    """The model's roughness: the boundary-length weighted mean concavity of
+    all adjacent patch pairs (drapery or curls: 0.02-0.04; smooth, 0.005)."""
+    return float(np.average(pg.kappa, weights=pg.length)) if pg.length.sum() > 0 else 0.0
+
+
+def second_pass_graph(pg: PatchGraph, o: DecomposeOptions) -> PatchGraph:
+    """The patch graph the second pass scores: with ``rough_alpha`` on, its
+    concavity (``kappa2``, or ``kappa``) over (roughness / ``rough_ref``) **
+    ``rough_alpha``, so that a crease counts against the model's own
+    surface: a fold of drapery weighs less than the same bend on a smooth
+    body."""
+    if o.rough_alpha <= 0:
+        return pg
+    k = pg.kappa if pg.kappa2 is None else pg.kappa2
+    f = (max(roughness(pg), 1e-12) / o.rough_ref) ** o.rough_alpha
+    return dataclasses.replace(pg, kappa2=k / f)
+
+
 def merge_parts(
     pg: PatchGraph, reg: np.ndarray, o: DecomposeOptions, thick: np.ndarray | None = None
 ) -> np.ndarray:
@@ -263,7 +283,8 @@ def merge_parts(
       neck  = boundary length / sqrt(area of P): small for a limb, whose
               boundary is one short loop, large for a split flat face;
       conc  = mean concavity along the boundary (minima rule; at the
-              scale of parts where ``conc_scale`` is on: ``pg.kappa2``);
+              scale of parts where ``conc_scale`` is on: ``pg.kappa2``;
+              over the model's roughness: ``second_pass_graph``);
       share = the fraction of P's perimeter that borders B;
       dthick = |mean log thickness of P - of B| (needs ``thick``);
       size  = log of P's share of the total area;
@@ -274,6 +295,7 @@ def merge_parts(
     then the features are computed again.
     """
     reg = np.unique(reg, return_inverse=True)[1].ravel()
+    pg = second_pass_graph(pg, o)
     depth = len(o.part_logit) > 6 and o.part_logit[6] != 0
     n = 7 if depth else 6
     b = np.array(tuple(o.part_logit) + (0.0,) * (n - len(o.part_logit)))[:n]
