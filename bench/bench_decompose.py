@@ -102,7 +102,9 @@ def main(argv=None) -> int:
         help="the fit of bench/fit_decompose.py (leave-one-category-out options)",
     )
     ap.add_argument(
-        "--train", action="store_true", help="also score the fitting models (psb-train/)"
+        "--train",
+        action="store_true",
+        help="also score the fitting models (psb-train/); with --joint: them instead",
     )
     ap.add_argument(
         "--thumbs",
@@ -134,7 +136,10 @@ def main(argv=None) -> int:
         entries = [e for e in entries if e["category"] in want or Path(e["path"]).stem in want]
     kw = parse_variant(",".join(args.set))[1]  # tuples as a;b;c
     opts = DecomposeOptions(**kw)
-    if args.joint is not None:
+    if args.joint is not None:  # with --train: on the fitting models instead
+        if args.train:
+            index = json.loads((corpus / "psb-train" / "index.json").read_text())
+            entries = [e for e in index if e.get("human_segmentations")]
         joint_table(entries, corpus, kw, [parse_variant(v) for v in args.joint if v])
         return 0
     if args.thumbs:
