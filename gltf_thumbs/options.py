@@ -68,8 +68,7 @@ class DecomposeOptions:
     smooth_steps: int = 2  # neighbour averages of log thickness over patches
     # first pass: greedy merging of patches across their cheapest boundary
     convex_weight: float = 0.0  # a convex bend counts this much of a concave one
-    # opt-in, not taken (decompose.md): the second pass's (_first: both passes')
-    # concavity on a copy smoothed over conc_scale patch spacings (0 = off)
+    # opt-in, not taken: 2nd (_first: both) pass's concavity smoothed over conc_scale
     conc_scale: float = 0.0
     conc_scale_first: bool = False
     w_thick: float = 0.05  # cost per unit of |log thickness ratio|
@@ -78,13 +77,10 @@ class DecomposeOptions:
     merge_cost: float = 0.3  # never merge across a boundary dearer than this
     adaptive: float = 0.0007  # FH-style test, tolerance adaptive / area share
     # second pass over whole regions: merge while
-    # b0 + b1 log(neck) + b2 concavity + b3 share > 0 (() turns it off; fitted);
-    # opt-in, not taken (decompose.md): a 7th weight b6 x log hull depth
+    # b0 + b1 log(neck) + b2 concavity + b3 share (+ b6 log hull depth, opt-in,
+    # not taken) > 0 (() turns it off; fitted; opt-ins: decompose.md)
     part_logit: tuple = (-0.329, 0.424, -3.143, -0.143)
-    # ... opt-in, not taken (decompose.md, "Concavity over the model's
-    # roughness"): its concavity over (roughness / rough_ref) ** rough_alpha,
-    # roughness = the mean concavity of all patch boundaries (0 = off)
-    rough_alpha: float = 0.0
+    rough_alpha: float = 0.0  # opt-in: concavity / (roughness / rough_ref) ** this
     rough_ref: float = 0.01
     # third pass: two regions, neither the main body, whose boundary has no
     # concave crease (mean concavity < tube_conc) and where the thickness goes
