@@ -2,11 +2,13 @@
 second pass visits (``--trajectory``) start at the first pass's pairs and
 follow ``merge_parts``; the RI labels (``--ri-labels``) are what a merge
 does to the Rand Index error; the oracle pass (bench/oracle_decompose.py)
-lowers it at every merge.
+lowers it at every merge; with ``rough_alpha`` the pairs carry the concavity
+the second pass scores.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -17,7 +19,7 @@ from fit_decompose import Model
 from helpers import CORPUS
 
 from gltf_thumbs.options import DecomposeOptions
-from gltf_thumbs.stages.decompose.merge import _join, merge_parts, pair_features
+from gltf_thumbs.stages.decompose.merge import _join, merge_parts, pair_features, roughness
 
 pytestmark = pytest.mark.skipif(
     not (CORPUS / "psb-train" / "index.json").is_file(),
@@ -80,3 +82,16 @@ def test_oracle_lowers_the_error_at_every_merge(cup):
     states, last = walk(s, reg, None, False, lambda r, i, j, X: err(r), oracle(cup.segs, s))
     assert len(states) >= 2 and all(b < a for a, b in zip(states, states[1:]))
     assert err(last) == pytest.approx(states[-1])
+
+
+def test_the_fit_sees_the_concavity_the_second_pass_scores(cup):
+    """With ``rough_alpha`` on, the fit's pairs carry the concavity over the
+    model's roughness (``merge.second_pass_graph``), the other columns as off."""
+    off = DecomposeOptions()
+    on = dataclasses.replace(off, rough_alpha=0.75)
+    X0, y0, _ = cup.pairs(off)
+    X1, y1, _ = cup.pairs(on)
+    f = (roughness(cup.surface(off).pg) / off.rough_ref) ** 0.75
+    np.testing.assert_allclose(X1[:, 2], X0[:, 2] / f, rtol=1e-9)
+    np.testing.assert_array_equal(np.delete(X1, 2, axis=1), np.delete(X0, 2, axis=1))
+    np.testing.assert_array_equal(y1, y0)
