@@ -6,9 +6,10 @@ pairs are ``merge.pair_features``'s. ``majority`` labels a pair as the fit
 always has (the majority of the human segmentations put both regions mostly
 in one segment; weight: the smaller region's share of the area),
 ``ri_change`` by what merging it does to the Rand Index error. ``walk``
-follows greedy merges from a state, as ``merge.merge_parts`` does, with a
-rule that picks the pair to merge: ``policy`` (the logistic score, the
-pass itself) or ``oracle`` (the merge that lowers the RI error most).
+follows greedy merges from a state (``merge.greedy_merge``, the loop of
+``merge.merge_parts``), with a rule that picks the pair to merge: ``policy``
+(the logistic score, the pass itself) or ``oracle`` (the merge that lowers
+the RI error most).
 See docs/decisions/decompose.md, "A trajectory-aware fit of the second pass".
 """
 
@@ -16,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gltf_thumbs.stages.decompose.merge import _join, pair_features
+from gltf_thumbs.stages.decompose.merge import best_score, greedy_merge
 
 
 def _human(s, h):
@@ -63,29 +64,19 @@ def walk(s, reg, lt, depth, label, choose):
     j, X)`` of them recorded (label None: nothing), then ``choose(reg, i, j,
     X)`` -> the pair to merge, or None to stop. Returns (records, last state)."""
     out = []
-    while int(reg.max()) > 0:
-        i, j, X = pair_features(s.pg, reg, lt, depth)
-        if i.size == 0:
-            break
+
+    def step(reg, i, j, X):
         if label is not None:
             out.append(label(reg, i, j, X))
-        k = choose(reg, i, j, X)
-        if k is None:
-            break
-        reg = _join(reg, int(i[k]), int(j[k]))
-    return out, reg
+        return choose(reg, i, j, X)
+
+    return out, greedy_merge(s.pg, reg, lt, depth, step)
 
 
 def policy(part_logit, n: int):
-    """``merge_parts``'s rule: the best-scoring pair while its score is > 0."""
-    b = np.array(tuple(part_logit) + (0.0,) * n)[:n]
-
-    def choose(reg, i, j, X):
-        score = X @ b
-        k = int(np.argmax(score))
-        return k if score[k] > 0 else None
-
-    return choose
+    """``merge_parts``'s rule (``merge.best_score``) for weights ``part_logit``
+    over the first ``n`` columns."""
+    return best_score(np.array(tuple(part_logit) + (0.0,) * n)[:n])
 
 
 def oracle(segs, s):

@@ -300,18 +300,35 @@ def merge_parts(
     n = 7 if depth else 6
     b = np.array(tuple(o.part_logit) + (0.0,) * (n - len(o.part_logit)))[:n]
     lt = np.log(np.maximum(thick, 1e-300)) * pg.area if thick is not None else None
-    cache: dict = {}
-    while True:
-        if int(reg.max()) == 0:
-            return reg
+    return greedy_merge(pg, reg, lt, depth, best_score(b), {})
+
+
+def greedy_merge(pg: PatchGraph, reg: np.ndarray, lt, depth: bool, choose, cache=None):
+    """Merge adjacent regions of ``reg`` (p,) (0..R-1) one pair at a time:
+    at each state ``choose(reg, i, j, X)`` gets the pairs (``pair_features``
+    with ``lt``, ``depth``, ``cache``) and returns the one to merge, or None
+    to stop. Returns the last state (``reg`` is changed in place)."""
+    while int(reg.max()) > 0:
         i, j, X = pair_features(pg, reg, lt, depth, cache)
         if i.size == 0:
-            return reg
+            break
+        k = choose(reg, i, j, X)
+        if k is None:
+            break
+        reg = _join(reg, int(i[k]), int(j[k]))
+    return reg
+
+
+def best_score(b: np.ndarray):
+    """The second pass's rule for ``greedy_merge``: the pair of the highest
+    score X @ ``b``, while that is above 0."""
+
+    def choose(reg, i, j, X):
         score = X @ b
         k = int(np.argmax(score))
-        if score[k] <= 0:
-            return reg
-        reg = _join(reg, int(i[k]), int(j[k]))
+        return k if score[k] > 0 else None
+
+    return choose
 
 
 def merge_tubes(
