@@ -53,7 +53,7 @@ class _Greedy:
         self.inner = [0.0] * n
         self.own = [[] for _ in range(n)]  # pairs pushed by each region, a heap
         self.small = o.small_region * total_area
-        self.w_thick, self.power, self.stop = o.w_thick, o.small_power, o.merge_cost
+        self.w_thick, self.power = o.w_thick, o.small_power  # for ``_first_costs``
         # (the cost's constants; x ** 1.0 is x)
         self.consts = self.small, o.w_thick, o.small_power, o.merge_cost, o.small_power == 1.0
 
@@ -219,8 +219,7 @@ def pair_stats(pg: PatchGraph, reg: np.ndarray):
     key = np.minimum(a[x], b[x]) * R + np.maximum(a[x], b[x])
     uk, inv = unique_inverse(key, R * R)
     Lp = np.bincount(inv, weights=L)
-    kappa = pg.kappa if pg.kappa2 is None else pg.kappa2
-    Kp = np.bincount(inv, weights=(pg.length * kappa)[x])
+    Kp = np.bincount(inv, weights=(pg.length * pg.second_kappa)[x])
     return uk // R, uk % R, Lp, Kp, perim
 
 
@@ -268,9 +267,8 @@ def second_pass_graph(pg: PatchGraph, o: DecomposeOptions) -> PatchGraph:
     body."""
     if o.rough_alpha <= 0:
         return pg
-    k = pg.kappa if pg.kappa2 is None else pg.kappa2
     f = (max(roughness(pg), 1e-12) / o.rough_ref) ** o.rough_alpha
-    return dataclasses.replace(pg, kappa2=k / f)
+    return dataclasses.replace(pg, kappa2=pg.second_kappa / f)
 
 
 def merge_parts(

@@ -46,6 +46,11 @@ class PatchGraph:
     kappa: np.ndarray
     kappa2: np.ndarray | None = None
 
+    @property
+    def second_kappa(self) -> np.ndarray:
+        """The concavity the second pass uses: ``kappa2``, or ``kappa``."""
+        return self.kappa if self.kappa2 is None else self.kappa2
+
 
 def concavity(na, nb, ca, cb, convex_weight: float = 0.0) -> np.ndarray:
     """Bend (1 - cos of the normals ``na``, ``nb``) between elements with
