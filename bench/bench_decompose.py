@@ -136,11 +136,12 @@ def main(argv=None) -> int:
         entries = [e for e in entries if e["category"] in want or Path(e["path"]).stem in want]
     kw = parse_variant(",".join(args.set))[1]  # tuples as a;b;c
     opts = DecomposeOptions(**kw)
+    train = []
+    if args.train:
+        index = json.loads((corpus / "psb-train" / "index.json").read_text())
+        train = [e for e in index if e.get("human_segmentations")]
     if args.joint is not None:  # with --train: on the fitting models instead
-        if args.train:
-            index = json.loads((corpus / "psb-train" / "index.json").read_text())
-            entries = [e for e in index if e.get("human_segmentations")]
-        joint_table(entries, corpus, kw, [parse_variant(v) for v in args.joint if v])
+        joint_table(train or entries, corpus, kw, [parse_variant(v) for v in args.joint if v])
         return 0
     if args.thumbs:
         import dataclasses
@@ -162,8 +163,6 @@ def main(argv=None) -> int:
     rows = [score_model(corpus, e, opts, fit.get("loco", {}), args) for e in entries]
     print_table(rows, "held out (psb/: never used for fitting)")
     if args.train:
-        index = json.loads((corpus / "psb-train" / "index.json").read_text())
-        train = [e for e in index if e.get("human_segmentations")]
         args.quiet = True
         trows = [score_model(corpus, e, opts, {}, args) for e in train]
         print_table(trows, "fitting data (psb-train/: the defaults were fitted on these)")

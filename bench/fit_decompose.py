@@ -353,7 +353,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     if args.rough_alphas and not args.loco_only:
         alphas = [float(a) for a in args.rough_alphas.split(",")]
-        start = _choose_alpha(models, start, alphas, log)
+        start = _choose_alpha(models, start, alphas, log, logit, grid)
     if args.loco_only:
         res = json.loads(out.read_text())
         o = dataclasses.replace(start, **_tuples(res["train"]))
@@ -381,11 +381,11 @@ def main(argv=None) -> int:
     return 0
 
 
-def _choose_alpha(models, start: DecomposeOptions, alphas, log) -> DecomposeOptions:
-    """``start`` with the ``rough_alpha`` of ``alphas`` whose own logistic
-    fit (the regression, then LOGIT_GRID) scores best on ``models``."""
+def _choose_alpha(models, start: DecomposeOptions, alphas, log, logit, grid):
+    """``start`` with the ``rough_alpha`` whose own logistic fit (shift, scales) scores best."""
     opt = {a: dataclasses.replace(start, rough_alpha=a) for a in alphas}
-    scores = {a: fit(models, opt[a], LOGIT_GRID, log=log)[2] for a in alphas}
+    adjusts = [(k, v) for k, v in grid if _adjusts(k)]
+    scores = {a: fit(models, opt[a], adjusts, log=log, logit=logit)[2] for a in alphas}
     best = min(alphas, key=lambda a: (scores[a], a))
     log("rough_alpha " + ", ".join(f"{a}: {e:.4f}" for a, e in scores.items()) + f" -> {best}")
     return dataclasses.replace(start, rough_alpha=best)
