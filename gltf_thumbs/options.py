@@ -68,9 +68,8 @@ class DecomposeOptions:
     smooth_steps: int = 2  # neighbour averages of log thickness over patches
     # first pass: greedy merging of patches across their cheapest boundary
     convex_weight: float = 0.0  # a convex bend counts this much of a concave one
-    # opt-in, not taken: 2nd (_first: both) pass's concavity smoothed over conc_scale
-    conc_scale: float = 0.0
-    conc_scale_first: bool = False
+    conc_scale: float = 0.0  # opt-in, not taken: 2nd pass's concavity smoothed over this
+    conc_scale_first: bool = False  # ... and the first pass's
     w_thick: float = 0.05  # cost per unit of |log thickness ratio|
     small_region: float = 0.02  # regions below this area share merge cheaper
     small_power: float = 1.0
@@ -78,9 +77,10 @@ class DecomposeOptions:
     adaptive: float = 0.0007  # FH-style test, tolerance adaptive / area share
     # second pass over whole regions: merge while
     # b0 + b1 log(neck) + b2 concavity + b3 share (+ b6 log hull depth, opt-in,
-    # not taken) > 0 (() turns it off; fitted; opt-ins: decompose.md)
-    part_logit: tuple = (-0.329, 0.424, -3.143, -0.143)
-    rough_alpha: float = 0.0  # opt-in: concavity / (roughness / rough_ref) ** this
+    # not taken) > 0 (() turns it off; fitted; opt-ins: decompose.md), the
+    # concavity over (the model's roughness / rough_ref) ** rough_alpha (fitted)
+    part_logit: tuple = (-0.354, 0.627, -10.803, -0.114)
+    rough_alpha: float = 0.75
     rough_ref: float = 0.01
     # third pass: two regions, neither the main body, whose boundary has no
     # concave crease (mean concavity < tube_conc) and where the thickness goes
@@ -152,12 +152,9 @@ class DescribeOptions:
 
 @dataclass(frozen=True)
 class ApproximateOptions:
-    # weights of surface, location and volume distortion (paper Eq. 1)
-    weights: tuple[float, float, float] = (1 / 3, 1 / 3, 1 / 3)
-    # stop splitting when no d-cylinder has a larger error than this
-    min_error: float = 1e-4
-    # a d-cylinder spans at least this many slices
-    min_slices: int = 2
+    weights: tuple[float, float, float] = (1 / 3, 1 / 3, 1 / 3)  # surface, location, volume
+    min_error: float = 1e-4  # stop splitting when no d-cylinder has a larger error
+    min_slices: int = 2  # a d-cylinder spans at least this many slices
     # budgets below the part count keep "volume" = the largest parts (paper),
     # or "silhouette" = the parts adding the most to the model's silhouette in
     # keep_res px masks from 7 views, none adding under keep_min of it (the
@@ -177,6 +174,9 @@ class ApproximateOptions:
     # the parts beyond it are dropped (Thumbnail.parts_dropped)
     strict_budget: bool = False
     min_part_area: float = DecomposeOptions.min_part_area
+    # ... except a part of which under hidden_share of the silhouette (the
+    # keep masks) shows no other part: it joins only when worth a cut
+    hidden_share: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -307,13 +307,13 @@ def with_preset(options: Options, preset: str) -> Options:
         return replace(options, describe=replace(options.describe, axis=d.axis, clamp_radii=d.clamp_radii, radii=d.radii,
                                                  median_slices=d.median_slices, flat_share=d.flat_share),
                        approximate=replace(options.approximate, keep=a.keep, split=a.split,
-                                           strict_budget=a.strict_budget),
+                                           strict_budget=a.strict_budget, hidden_share=a.hidden_share),
                        geometry=replace(options.geometry, rings=g.rings), preset="default")  # fmt: skip
     if preset == "paper":
         return replace(options, describe=replace(options.describe, axis="pca", clamp_radii=False, radii="fit",
                                                  median_slices=0, flat_share=2.0),
                        approximate=replace(options.approximate, keep="volume", split="worst",
-                                           strict_budget=True),
+                                           strict_budget=True, hidden_share=0.0),
                        geometry=replace(options.geometry, rings="ends"), preset="paper")  # fmt: skip
     raise ValueError(f"unknown preset {preset!r} (choose from {', '.join(PRESETS)})")
 
@@ -376,7 +376,7 @@ def apply_settings(options: Options, settings: dict | None) -> Options:
 # approximate knobs that files written before them were built without (no
 # describe knobs: a glb stores its parts descriptor, slices included, and
 # regenerate never slices again, so median_slices needs no entry here)
-BEFORE = {"keep": "volume", "split": "worst", "strict_budget": True}
+BEFORE = {"keep": "volume", "split": "worst", "strict_budget": True, "hidden_share": 0.0}
 
 
 def parse_lods(lods) -> tuple[int, ...]:

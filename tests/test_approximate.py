@@ -13,6 +13,7 @@ from gltf_thumbs.options import ApproximateOptions
 from gltf_thumbs.stages.approximate import (
     approximate,
     ellipse_perimeter,
+    hidden_parts,
     significant_parts,
     slice_errors,
     split_errors,
@@ -311,3 +312,31 @@ def test_a_slice_of_no_area_has_a_finite_error():
     e = _errors(c, r, c, r_hat, 1.0, np.array([1 / 3, 1 / 3, 1 / 3]))
     assert np.all(np.isfinite(e.astype(np.float32)))
     assert e[0] > 1.0 > e[1] == 0.0  # still the worst slice by far
+
+
+def test_a_hidden_part_takes_a_cylinder_only_when_worth_a_cut():
+    """A part no view shows alone (inside the body) is optional (the default
+    ``hidden_share``): a small budget cuts the body instead, a large one
+    draws it; a part that shows is kept at every budget."""
+    bulge = 0.5 + 1.5 * np.sin(np.linspace(0, np.pi, 16))[:, None].repeat(2, 1)
+    body = tube(-5, 10, 2.0, radii=bulge)  # along x, a lemon
+    inside = tube(-2, 4, 0.8)  # within the body
+    arm = tube(1.5, 6, 0.4, axis=1)  # sticks out along y
+    d = PartsDescriptor((body, inside, arm), np.array([[-5.0, -2, -2], [5, 7.5, 2]]), 0)
+    on, off = ApproximateOptions(), ApproximateOptions(hidden_share=0.0)
+    assert hidden_parts(d, [0, 1, 2], on) == [1]
+    assert hidden_parts(d, [0, 1, 2], off) == []
+    t = approximate(d, 3, off)
+    assert t.parts_kept == (0, 1, 2) and len(t.cylinders) == 3
+    t = approximate(d, 3, on)
+    assert t.parts_kept == (0, 2) and t.parts_dropped == (1,)
+    assert [c.part for c in t.cylinders] == [0, 0, 2]
+    _assert_covered(d, t)
+    kept = [approximate(d, b, on).parts_kept for b in range(3, 41)]
+    assert kept[-1] == (0, 1, 2)  # drawn once cuts are worth less
+    joined = [1 in k for k in kept]
+    assert joined == sorted(joined)  # and kept at every larger budget
+    for b in range(3, 41):
+        t = approximate(d, b, on)
+        assert 2 in t.parts_kept and len(t.cylinders) <= max(b, 2)
+        _assert_covered(d, t)

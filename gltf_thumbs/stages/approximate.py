@@ -9,9 +9,11 @@ is the paper's E = w1*psi1 + w2*psi2 + w3*psi3 (surface from the ellipse
 perimeters, location from the skeleton offset, volume from the ellipse
 areas), each slice weighted by its thickness over the model's diagonal D, so
 all parts compare in one priority queue. Every significant part
-(``significant_parts``) starts as one d-cylinder, even past the budget; then,
-deterministically, the d-cylinder whose E falls most is cut at its best slice
-(``split="gain"``; "worst" and "best": the paper's rule and a variant) until
+(``significant_parts``) starts as one d-cylinder, even past the budget,
+except one that hardly shows (``hidden_parts``): it joins when its error
+drawn as nothing beats the next cut's gain. Then, deterministically, the
+d-cylinder whose E falls most is cut at its best slice (``split="gain"``;
+"worst" and "best": the paper's rule and a variant) until
 the LOD holds ``budget`` or nothing is worth cutting; a smaller budget's cuts
 are a prefix of a larger one's, so LODs nest. With ``strict_budget`` the
 budget is a hard limit: ``keep`` ("silhouette" or "volume") picks the parts
@@ -38,8 +40,11 @@ def approximate(
     _check(budget, options)
     parts = descriptor.parts
     kept = choose_parts(descriptor, budget, options)
+    hidden = hidden_parts(descriptor, kept, options)
+    kept = [p for p in kept if p not in hidden]
+    done = _cut(parts, kept, budget, max(descriptor.diagonal, 1e-300), options, hidden)
+    kept = sorted(kept + [p for p in hidden if any(c.part == p for c in done)])
     dropped = tuple(i for i in range(len(parts)) if i not in kept)
-    done = _cut(parts, kept, budget, max(descriptor.diagonal, 1e-300), options)
     cylinders = tuple(sorted(done, key=lambda c: (c.part, c.first)))
     return Thumbnail(
         budget=int(budget),
@@ -66,8 +71,12 @@ def _check(budget, options: ApproximateOptions) -> None:
             )
 
 
-def _cut(parts, kept, budget: int, diag: float, options: ApproximateOptions) -> list[DCylinder]:
-    """The d-cylinders of the ``kept`` parts after the greedy cuts (see header)."""
+def _cut(
+    parts, kept, budget: int, diag: float, options: ApproximateOptions, optional=()
+) -> list[DCylinder]:
+    """The d-cylinders of the ``kept`` parts after the greedy cuts (see header);
+    an ``optional`` part joins as one d-cylinder when its error drawn as
+    nothing (``missing_error``) is above the next cut's gain."""
     weights = np.asarray(options.weights, dtype=np.float64)
     heap: list[tuple[float, int, int, int]] = []  # (-priority, part, first, last)
     done: list[DCylinder] = []
@@ -94,9 +103,15 @@ def _cut(parts, kept, budget: int, diag: float, options: ApproximateOptions) -> 
 
     for p in kept:
         push(p, 0, parts[p].n_slices - 1)
+    for p in optional:
+        heapq.heappush(heap, (-missing_error(parts[p], diag, weights), p, -1, -1))
     count = len(kept)
     while count < budget and heap:
         neg, p, first, last = heapq.heappop(heap)
+        if first < 0:  # an optional part joins
+            push(p, 0, parts[p].n_slices - 1)
+            count += 1
+            continue
         key = (p, first, last)
         if error_of[key] <= options.min_error:
             if options.split != "gain":  # nothing left is worse: stop
@@ -109,7 +124,30 @@ def _cut(parts, kept, budget: int, diag: float, options: ApproximateOptions) -> 
             push(p, first, cut_of[key])
             push(p, cut_of[key], last)
             count += 1
-    return done + [DCylinder(p, f, la, error_of[p, f, la]) for _, p, f, la in heap]
+    return done + [DCylinder(p, f, la, error_of[p, f, la]) for _, p, f, la in heap if f >= 0]
+
+
+def missing_error(part: Part, diag: float, weights: np.ndarray) -> float:
+    """E of a part drawn as nothing: every slice against a point at its centre."""
+    per = _errors(part.centers, part.radii, part.centers, 0 * part.radii, diag, weights)
+    return float(per.sum() * (part.dx / diag))
+
+
+def hidden_parts(descriptor: PartsDescriptor, kept, options: ApproximateOptions) -> list[int]:
+    """The ``kept`` parts (never the body) of which less than
+    ``options.hidden_share`` of the silhouette (``part_masks`` from the 7
+    VIEWS) is covered by no other part: a strip along a crease, a part
+    inside another. They take a d-cylinder only when it is worth a cut."""
+    if options.hidden_share <= 0 or len(kept) < 2:
+        return []
+    masks = part_masks(descriptor, max(int(options.keep_res), 8))
+    count = masks.sum(axis=0)
+    out = []
+    for p in kept:
+        own = int(masks[p].sum())
+        if p != 0 and own and int((masks[p] & (count == 1)).sum()) < options.hidden_share * own:
+            out.append(p)
+    return out
 
 
 def choose_parts(
