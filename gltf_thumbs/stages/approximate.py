@@ -24,6 +24,7 @@ variants: docs/decisions/approximate.md.
 from __future__ import annotations
 
 import heapq
+import weakref
 
 import numpy as np
 from scipy.special import gamma
@@ -225,11 +226,29 @@ def _keep_by_silhouette(
 
 
 def part_masks(descriptor: PartsDescriptor, res: int) -> np.ndarray:
-    """(parts, 7, res * res) bool: each part's slices seen from the 7 VIEWS."""
+    """(parts, 7, res * res) bool: each part's slices seen from the 7 VIEWS
+    (the last descriptor's, kept: every LOD of a model asks for them)."""
+    ref, key, masks = _MASKS.get("last", (None, None, None))
+    if ref is not None and ref() is descriptor and key == res:
+        return masks
+    masks = _part_masks(descriptor, res)
+    masks.flags.writeable = False
+    _MASKS["last"] = (weakref.ref(descriptor), res, masks)
+    return masks
+
+
+_MASKS: dict = {}
+
+
+def _part_masks(descriptor: PartsDescriptor, res: int) -> np.ndarray:
+    """Each part's sub-slices (at most half a pixel apart) as filled ellipses
+    (``RING`` points around) projected and drawn per view."""
+    from PIL import Image, ImageDraw
+
     lo, hi = descriptor.bounds
     center = (lo + hi) / 2
     half = 0.55 * max(descriptor.diagonal, 1e-300)
-    step = 2 * half / res / 2  # points half a pixel apart fill every pixel
+    step = 2 * half / res / 2
     frames = []
     for v in VIEWS:
         u = np.cross(v, [0.0, 0.0, 1.0] if abs(v[2]) < 0.9 else [1.0, 0.0, 0.0])
@@ -238,31 +257,33 @@ def part_masks(descriptor: PartsDescriptor, res: int) -> np.ndarray:
     basis = np.stack([np.stack(f, 1) for f in frames])  # (7, 3, 2)
     out = np.zeros((len(descriptor.parts), len(VIEWS), res * res), bool)
     for i, part in enumerate(descriptor.parts):
-        pts = _solid_points(part, step) - center
+        rings = _rings(part, step) - center  # (sub-slices, RING, 3)
         for j in range(len(VIEWS)):
-            px = np.floor((pts @ basis[j] / half + 1) * (res / 2)).astype(np.int64)
-            ok = ((px >= 0) & (px < res)).all(axis=1)
-            out[i, j, px[ok, 1] * res + px[ok, 0]] = True
+            px = (rings @ basis[j] / half + 1) * (res / 2)
+            img = Image.new("1", (res, res))
+            draw = ImageDraw.Draw(img)
+            for ring in px:
+                draw.polygon(ring.ravel().tolist(), fill=1)
+            out[i, j] = np.asarray(img).ravel()
     return out
 
 
-def _solid_points(part: Part, step: float) -> np.ndarray:
-    """(q, 3) source-frame points filling the part's slices at most ``step`` apart."""
+RING = 24
+
+
+def _rings(part: Part, step: float) -> np.ndarray:
+    """(sub-slices, RING, 3) source-frame points around the part's slices'
+    ellipses, interpolated at most ``step`` apart along its axis."""
     n = part.n_slices
     sub = max(1, int(np.ceil(part.dx / step)))
     t = (np.arange(n * sub) + 0.5) / sub - 0.5  # slice coordinate of each sub-slice
     x = part.x0 + (t + 0.5) * part.dx
     c = np.stack([np.interp(t, np.arange(n), part.centers[:, j]) for j in range(2)], 1)
     r = np.stack([np.interp(t, np.arange(n), part.radii[:, j]) for j in range(2)], 1)
-    m = max(1, int(np.ceil(2 * r.max() / step)))
-    g = (np.arange(m) + 0.5) / m * 2 - 1
-    gy, gz = np.meshgrid(g, g)
-    disk = np.stack([gy.ravel(), gz.ravel()], 1)
-    disk = np.vstack([disk[(disk**2).sum(axis=1) <= 1], [[0.0, 0.0]]])
-    yz = c[:, None, :] + r[:, None, :] * disk[None]  # (slices, d, 2)
+    a = np.linspace(0, 2 * np.pi, RING, endpoint=False)
+    yz = c[:, None, :] + r[:, None, :] * np.stack([np.cos(a), np.sin(a)], 1)[None]
     xs = np.broadcast_to(x[:, None, None], yz.shape[:2] + (1,))
-    local = np.concatenate([xs, yz], axis=2).reshape(-1, 3)
-    return local @ part.rotation.T + part.translation
+    return np.concatenate([xs, yz], axis=2) @ part.rotation.T + part.translation
 
 
 def part_volume(part: Part) -> float:
