@@ -87,7 +87,7 @@ def test_oracle_lowers_the_error_at_every_merge(cup):
 def test_the_fit_sees_the_concavity_the_second_pass_scores(cup):
     """With ``rough_alpha`` on, the fit's pairs carry the concavity over the
     model's roughness (``merge.second_pass_graph``), the other columns as off."""
-    off = DecomposeOptions()
+    off = DecomposeOptions(rough_alpha=0.0)
     on = dataclasses.replace(off, rough_alpha=0.75)
     X0, y0, _ = cup.pairs(off)
     X1, y1, _ = cup.pairs(on)
