@@ -219,6 +219,9 @@ def test_files_from_before_the_new_rules_regenerate_as_built():
     # files with keep and split but from before no-part-is-lost: strict, as built
     b = apply_settings(Options(), {"approximate": {"keep": "silhouette", "split": "gain"}})
     assert (b.approximate.keep, b.approximate.strict_budget) == ("silhouette", True)
+    # files from before the hidden-part rule: every significant part drawn
+    c = apply_settings(Options(), {"approximate": {"keep": "silhouette", "strict_budget": False}})
+    assert c.approximate.hidden_share == 0.0 and c.approximate.strict_budget is False
     new = apply_settings(Options(), settings_of(Options())).approximate
     assert new == ApproximateOptions()
 
