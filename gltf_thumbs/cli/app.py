@@ -86,9 +86,10 @@ def convert(
                 typer.echo(f"  note: {note}")
             for t in result.geometry.thumbnails:
                 if t.parts_dropped:
+                    total = len(t.parts_kept) + len(t.parts_dropped)
+                    why = "budget < parts" if t.budget < total else "hidden by the others"
                     typer.echo(
-                        f"  note: lod{t.budget} shows {len(t.parts_kept)} of "
-                        f"{len(t.parts_kept) + len(t.parts_dropped)} parts (budget < parts); "
+                        f"  note: lod{t.budget} shows {len(t.parts_kept)} of {total} parts ({why}); "
                         f"left out: {', '.join(f'part{p:02d}' for p in t.parts_dropped)}"
                     )
     if failed:
