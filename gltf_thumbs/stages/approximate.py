@@ -142,13 +142,9 @@ def hidden_parts(descriptor: PartsDescriptor, kept, options: ApproximateOptions)
     if options.hidden_share <= 0 or len(kept) < 2:
         return []
     masks = part_masks(descriptor, max(int(options.keep_res), 8))
-    count = masks.sum(axis=0)
-    out = []
-    for p in kept:
-        own = int(masks[p].sum())
-        if p != 0 and own and int((masks[p] & (count == 1)).sum()) < options.hidden_share * own:
-            out.append(p)
-    return out
+    own = masks.sum(axis=(1, 2))
+    alone = (masks & (masks.sum(axis=0) == 1)).sum(axis=(1, 2))  # pixels no other part covers
+    return [p for p in kept if p != 0 and own[p] and alone[p] < options.hidden_share * own[p]]
 
 
 def choose_parts(
@@ -248,7 +244,7 @@ def _part_masks(descriptor: PartsDescriptor, res: int) -> np.ndarray:
     lo, hi = descriptor.bounds
     center = (lo + hi) / 2
     half = 0.55 * max(descriptor.diagonal, 1e-300)
-    step = 2 * half / res / 2
+    step = 2 * half / res / 2  # sub-slices half a pixel apart
     frames = []
     for v in VIEWS:
         u = np.cross(v, [0.0, 0.0, 1.0] if abs(v[2]) < 0.9 else [1.0, 0.0, 0.0])
