@@ -41,6 +41,7 @@ class DecomposeOptions:
     # (the fitted values below: bench/fit_decompose.py on psb-train, never on psb)
     min_part_area: float = 0.005
     max_parts: int = 48
+    boundary_rings: int = 1  # boundaries moved onto the creases within this many patches
     seed: int = 0  # unused: the method is deterministic; kept for the interface
     # faces are grouped into about this many geodesic patches first (fitted)
     n_patches: int = 1000
@@ -49,8 +50,7 @@ class DecomposeOptions:
     # more than split_tau (1 - cos, concave) are cut, each of at least
     # split_frac x the mean patch area and facing more than split_bend
     # (1 - cos of the mean normals) away from the patch's largest piece,
-    # become patches (docs/decisions/decompose.md step 3; split_tau 0 = off;
-    # fitted)
+    # become patches (docs/decisions/decompose.md step 3; split_tau 0 = off; fitted)
     split_tau: float = 0.08
     split_frac: float = 0.2
     split_bend: float = 0.4

@@ -113,6 +113,34 @@ def test_body_with_limbs_of_different_thickness():
     assert len(limb_labels) == 4, "each limb is its own part"
 
 
+def wrong_area(mesh: Mesh, labels: np.ndarray, owner: np.ndarray) -> float:
+    """Share of the area on faces whose label is not their known part's majority label."""
+    v, f = mesh.vertices, mesh.faces
+    area = np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    wrong = 0.0
+    for k in np.unique(owner):
+        mine = owner == k
+        wrong += area[mine & (labels != np.bincount(labels[mine]).argmax())].sum()
+    return wrong / area.sum()
+
+
+@pytest.mark.parametrize(
+    "shape, most", [("body_with_limbs", 0.01), ("table_with_eight_legs", 0.002)]
+)
+def test_boundaries_lie_on_the_creases(shape, most):
+    """The minimum cut of boundary.py moves each boundary from the patch
+    borders onto the crease where a limb or a leg meets the body: faces on
+    the wrong side of it hold 0.4% / 0.02% of the area here, 2.4% / 0.5%
+    with boundary_rings=0 (boundaries on patch borders)."""
+    v, f, owner = globals()[shape]()
+    mesh = Mesh(v, f, shape)
+    d = decompose(mesh)
+    check_contract(mesh, d)
+    assert wrong_area(mesh, d.face_labels, owner) < most
+    off = decompose(mesh, DecomposeOptions(boundary_rings=0))
+    assert wrong_area(mesh, off.face_labels, owner) > 2 * most
+
+
 def sd_round_cone(p, a, b, ra, rb):
     """A tube from a (radius ra) to b (radius rb), radius linear along it."""
     a, b = np.asarray(a, float), np.asarray(b, float)

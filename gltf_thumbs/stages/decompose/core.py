@@ -12,7 +12,9 @@ regions where a logistic score of the boundary's shape says humans would
 (neck, concavity, share), join the runs of a limb cut across, cut bent
 tubes into straight runs (``bend``), and clean up on the patch graph here:
 connected components, parts under ``min_part_area`` merged into their
-neighbour, at most ``max_parts``; part 0 is the largest by area x thickness.
+neighbour, at most ``max_parts``; last, each boundary moves from the patch
+borders onto the crease within a patch of it (a minimum cut, ``boundary``).
+Part 0 is the largest by area x thickness.
 The steps, what each was measured against and the variants rejected are in
 docs/decisions/decompose.md.
 """
@@ -30,6 +32,7 @@ from scipy.spatial import cKDTree
 from ...options import DecomposeOptions
 from ...types import Decomposition, Mesh
 from .bend import split_bent
+from .boundary import refine_boundaries
 from .merge import merge_parts, merge_patches, merge_tubes
 from .patches import PatchGraph, patch_graph, patches, split_creases
 from .prepare import Geo, prepare
@@ -86,7 +89,7 @@ def decompose(mesh: Mesh, options: DecomposeOptions = DecomposeOptions()) -> Dec
         dropped_faces=int(len(mesh.faces) - len(s.g0.keep)),
         refined_faces=int(len(s.g.faces) if s.parent is not None else 0),
     )
-    dec = _finish(mesh, s, reg, info)
+    dec = _finish(mesh, s, reg, info, o.boundary_rings, o.min_part_area)
     info["seconds"] = time.perf_counter() - t0
     return dec
 
@@ -126,9 +129,12 @@ def merge_regions(s: Surface, reg: np.ndarray, o: DecomposeOptions) -> tuple[np.
     return _merge_small(pg, reg, o.min_part_area * total, o.max_parts), cuts
 
 
-def face_labels(mesh: Mesh, s: Surface, reg: np.ndarray) -> np.ndarray:
-    """(m,) int32 part of each input face from the parts ``reg`` (p,)."""
-    return _finish(mesh, s, reg, {}).face_labels
+def face_labels(
+    mesh: Mesh, s: Surface, reg: np.ndarray, rings: int = 0, min_area: float = 0.0
+) -> np.ndarray:
+    """(m,) int32 part of each input face from the parts ``reg`` (p,), the
+    boundaries moved within ``rings`` patches (``boundary.refine_boundaries``)."""
+    return _finish(mesh, s, reg, {}, rings, min_area).face_labels
 
 
 # ----------------------------------------------------------------------------
@@ -195,7 +201,9 @@ def _merge_small(pg: PatchGraph, reg: np.ndarray, min_area: float, max_parts: in
         reg = np.unique(reg, return_inverse=True)[1].ravel()
 
 
-def _finish(mesh: Mesh, s: Surface, reg: np.ndarray, info: dict) -> Decomposition:
+def _finish(
+    mesh: Mesh, s: Surface, reg: np.ndarray, info: dict, rings: int = 0, min_area: float = 0.0
+) -> Decomposition:
     """Order parts (body 0, then by decreasing area), map patches to the
     input faces, give degenerate faces the label of the nearest face.
 
@@ -203,13 +211,22 @@ def _finish(mesh: Mesh, s: Surface, reg: np.ndarray, info: dict) -> Decompositio
     its length (``span_vote``)."""
     g, pg, thick, parent = s.g0, s.pg, s.thick, s.parent
     n = int(reg.max()) + 1
-    area = np.bincount(reg, weights=pg.area, minlength=n)
-    vol = np.bincount(reg, weights=pg.area * thick, minlength=n)
+    if rings > 0:
+        flab = refine_boundaries(s.g, s.patch, pg, reg, rings, min_area)
+        have = np.bincount(flab, minlength=n) > 0  # parts it emptied go
+        flab = (np.cumsum(have) - 1)[flab]
+        n = int(have.sum())
+        area = np.bincount(flab, weights=s.g.area, minlength=n)
+        vol = np.bincount(flab, weights=s.g.area * thick[s.patch], minlength=n)
+    else:
+        flab = reg[s.patch]
+        area = np.bincount(reg, weights=pg.area, minlength=n)
+        vol = np.bincount(reg, weights=pg.area * thick, minlength=n)
     body = int(np.argmax(vol))
     rest = [int(i) for i in np.argsort(-area, kind="stable") if i != body]
     rank = np.empty(n, np.int64)
     rank[[body] + rest] = np.arange(n)
-    lab = rank[reg][s.patch]
+    lab = rank[flab]
     if parent is not None:
         lab = span_vote(g, s.g, parent, lab, n)
         # a part can lose every vote, and areas move: order again over the
