@@ -114,6 +114,7 @@ GRID = [
     ("tube_thick", [2.0, 3.0, 4.0, 6.0]),
     ("tube_conc", [0.0, 0.01, 0.02, 0.04]),
     ("min_part_area", [0.005, 0.0075, 0.01, 0.015]),
+    ("boundary_rings", [0, 1, 2]),
 ]
 LOCO_GRID = [("b0_shift", [-1.0, -0.75, -0.5])]
 MARGIN = 1e-4
@@ -122,7 +123,10 @@ MARGIN = 1e-4
 # (0.1076 / 0.1102), within one model's flip, and cuts the generated mug's
 # ring handle in two (tests/test_decompose.py); 4 keeps it one part; tube_conc
 # 0.02 each generated tentacle (a rough_alpha fit turns the third pass off).
-THUMBNAILS = {"tube_thick": 4.0, "tube_conc": 0.02}
+# boundary_rings 2 fitted 0.0012 better than 1, within one model's flip, the
+# thumbnails tied; its wider band lets the cut take a shorter loop off the
+# crease (the generated limbs, tests/test_decompose.py; decompose.md).
+THUMBNAILS = {"tube_thick": 4.0, "tube_conc": 0.02, "boundary_rings": 1}
 FITTED = ("part_logit", "rough_alpha")
 FITTED += tuple(dict.fromkeys(k for k, _ in GRID if k not in ADJUST))
 # --grid logit: only the logistic fit's shift and scales (the other values
@@ -162,7 +166,7 @@ class Model:
     def score(self, o: DecomposeOptions) -> float:
         s = self.surface(o)
         reg, _ = merge_regions(s, self.first(o), o)
-        lab = face_labels(self.mesh, s, reg)
+        lab = face_labels(self.mesh, s, reg, o.boundary_rings, o.min_part_area)
         return float(np.mean([rand_index_error(lab, h) for h in self.segs]))
 
     def pairs(self, o: DecomposeOptions, depth: bool = False, ri: bool = False):
