@@ -69,8 +69,17 @@ def refine_boundaries(
     conc = concavity(g.normal[na], g.normal[nb], g.centroid[na], g.centroid[nb])
     elen = g.elen[near]
     parea = np.bincount(lab, weights=g.area, minlength=R)  # kept up to date by _cut
+    # the cuts work on the faces of those edges alone (renumbered 0..u-1)
+    touched = np.zeros(len(lab), bool)
+    touched[na] = touched[nb] = True
+    u = np.flatnonzero(touched)
+    loc = np.cumsum(touched) - 1
+    sub, ua, ub, sub_patch, sub_area = lab[u], loc[na], loc[nb], patch[u], g.area[u]
     for group in _rounds(pg, [band for _, _, band in bands]):
-        lab = _cut(lab, [bands[i] for i in group], patch, na, nb, elen, conc, eta, g.area, parea)
+        sub = _cut(
+            sub, [bands[i] for i in group], sub_patch, ua, ub, elen, conc, eta, sub_area, parea
+        )
+    lab[u] = sub
     return _absorb(lab, parea, min_area * g.total_area, fa, fb, g.elen)
 
 
