@@ -1,6 +1,6 @@
 """Part boundaries moved from patch borders onto the surface's creases.
 
-Public: ``refine_boundaries(g, patch, pg, reg, rings, eta) -> (k,) face labels``.
+Public: ``refine_boundaries(g, patch, pg, reg, rings, min_area, eta) -> (k,) face labels``.
 
 Every step before this one works on patches, so a part's boundary runs
 along patch borders, up to a patch away from the crease the humans cut at.
@@ -10,8 +10,9 @@ patch steps of their boundary; its faces are relabelled by the minimum cut
 of the dual graph between A's faces outside the band (source) and B's
 (sink), an edge costing its length / (1 + concavity / the band's mean
 concavity): cheap along a concave crease, dear across a smooth or convex
-surface. A cut that would take half of either part's area keeps the band as
-it was.
+surface. A cut that would empty a part is not taken; a part the cuts leave
+under ``min_area`` joins the neighbour it shares the longest boundary with.
+Bands that neither overlap nor touch are cut in one graph (PyMaxflow).
 """
 
 from __future__ import annotations
@@ -176,19 +177,20 @@ def _capacities(elen, c, j, m, eta):
     return w / np.maximum(mean(w), 1e-300)[j]
 
 
-def _min_cut(n, pa_, pb_, la, lb, j, pa, cap) -> np.ndarray:
-    """(n,) True for the band faces on the source side of the minimum cut:
-    edges between two band faces (node numbers ``pa_``, ``pb_`` >= 0), and
-    edges from a band face to a face outside it (node -1), of part a of the
-    edge's pair ``j`` (to the source) or its part b (to the sink)."""
-    inside_a, inside_b = pa_ >= 0, pb_ >= 0
-    both = inside_a & inside_b
+def _min_cut(n, node_u, node_v, lu, lv, j, pa, cap) -> np.ndarray:
+    """(n,) True for the band faces on the source side of the minimum cut
+    over the edges (u, v): between two band faces (node numbers ``node_u``,
+    ``node_v`` >= 0), or from a band face to a face outside it (node -1) of
+    part ``pa[j]`` of the edge's pair ``j`` (to the source) or of its other
+    part (to the sink); ``lu``, ``lv`` are the ends' parts."""
+    inside_u, inside_v = node_u >= 0, node_v >= 0
+    both = inside_u & inside_v
     graph = maxflow.Graph[float](n, int(both.sum()))
     graph.add_nodes(n)
-    graph.add_edges(pa_[both], pb_[both], cap[both], cap[both])
-    one = inside_a ^ inside_b
-    node = np.where(inside_a, pa_, pb_)[one]
-    to_src = np.where(inside_a, lb, la)[one] == pa[j[one]]
+    graph.add_edges(node_u[both], node_v[both], cap[both], cap[both])
+    one = inside_u ^ inside_v
+    node = np.where(inside_u, node_u, node_v)[one]
+    to_src = np.where(inside_u, lv, lu)[one] == pa[j[one]]
     graph.add_grid_tedges(
         np.arange(n),
         np.bincount(node[to_src], weights=cap[one][to_src], minlength=n),
