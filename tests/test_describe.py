@@ -199,6 +199,26 @@ def test_man_made_parts_get_square_face_aligned_rings(name):
     assert all(p.exponents is None for p in off.parts)
 
 
+def test_a_block_with_a_slanted_fin_keeps_its_faces_frame():
+    """A bar with a thin fin at 45 degrees at one end: its minimum-volume box
+    tilts by 7.6 degrees, on which only a quarter of the area lies; the frame
+    of its faces holds 93% and is the bar's."""
+    import trimesh
+
+    tf = trimesh.transformations
+    fin = trimesh.creation.box((1.6, 0.05, 1.0))
+    fin.apply_transform(tf.rotation_matrix(np.radians(45), [0, 0, 1]))
+    fin.apply_translation([3 + 0.34, 0.5 + 0.34, 0])
+    m = trimesh.util.concatenate([trimesh.creation.box((6, 1, 2.5)), fin])
+    turn = tf.rotation_matrix(0.3, [1, 2, 3])
+    m.apply_transform(turn)
+    mesh = Mesh(np.asarray(m.vertices, float), np.asarray(m.faces, np.int64))
+    [part] = describe(mesh, one_part(mesh.vertices, mesh.faces)).parts
+    assert part.exponents is not None  # man-made
+    bar = turn[:3, :3]  # columns: the bar's axes, length 6, 2.5, 1
+    np.testing.assert_allclose(np.abs(bar.T @ part.rotation), np.eye(3)[[0, 2, 1]].T, atol=1e-6)
+
+
 def test_curved_parts_stay_ellipses():
     v, f = elliptic_cylinder(2.0, 1.0, 10.0)
     d = describe(Mesh(v, f), Decomposition(np.zeros(len(f), np.int32), 1))

@@ -30,10 +30,14 @@ def flat_frame(
 
     A part qualifies when at least ``options.flat_share`` of its area lies on
     faces within ``options.flat_deg`` of the three axes of its minimum-volume
-    oriented box (trimesh ``oriented_bounds``); its axes are then the box's,
-    by decreasing extent, each axis' largest component positive, right-handed.
-    A cheap test first: unless a tenth of the area shares one face direction
-    the part is curved and the box is not computed.
+    oriented box (trimesh ``oriented_bounds``), or, where the box fails that
+    (a fin or a chamfer tilts it: its least volume need not lie along the
+    faces), of the frame of its faces: the mean normal of the largest group
+    of faces sharing a direction, then of the largest group square to it.
+    Its axes are then that frame's, by decreasing extent, each axis' largest
+    component positive, right-handed. A cheap test first: unless a tenth of
+    the area shares one face direction the part is curved and no frame is
+    computed.
     """
     if options.flat_share > 1 or len(vertices) < 4:
         return None
@@ -45,23 +49,52 @@ def flat_frame(
         return None
     canon = nrm * np.sign(nrm[np.arange(len(nrm)), np.abs(nrm).argmax(axis=1)])[:, None]
     q = np.round(canon * 50).astype(np.int64) + 50  # 0..100 per component
-    _, group = np.unique((q[:, 0] * 101 + q[:, 1]) * 101 + q[:, 2], return_inverse=True)
-    if np.bincount(group.ravel(), weights=w).max() < 0.1 * w.sum():
+    group = np.unique((q[:, 0] * 101 + q[:, 1]) * 101 + q[:, 2], return_inverse=True)[1].ravel()
+    gw = np.bincount(group, weights=w)
+    if gw.max() < 0.1 * w.sum():
         return None
+    cos = np.cos(np.radians(options.flat_deg))
+    for frame in (_box_axes, lambda v: _face_axes(v, canon, w, group, gw, cos)):
+        found = frame(vertices)
+        if found is None:
+            continue
+        axes, extents = found
+        if w[np.abs(nrm @ axes.T).max(axis=1) >= cos].sum() >= options.flat_share * w.sum():
+            axes = axes[np.argsort(-np.asarray(extents), kind="stable")]
+            for i in range(2):
+                axes[i] *= np.sign(axes[i][np.argmax(np.abs(axes[i]))])
+            return np.stack([axes[0], axes[1], np.cross(axes[0], axes[1])], 1)
+    return None
+
+
+def _box_axes(vertices: np.ndarray):
+    """(axes (3, 3) rows, extents (3,)) of the minimum-volume oriented box, or None."""
     from trimesh.bounds import oriented_bounds
 
     try:
         to_box, extents = oriented_bounds(vertices)
     except Exception:  # a degenerate hull (flat or collinear points): no box
         return None
-    axes = np.asarray(to_box)[:3, :3]  # rows: the box's axes in the source frame
-    aligned = np.abs(nrm @ axes.T).max(axis=1) >= np.cos(np.radians(options.flat_deg))
-    if w[aligned].sum() < options.flat_share * w.sum():
+    return np.asarray(to_box)[:3, :3], extents
+
+
+def _face_axes(vertices, canon, w, group, gw, cos):
+    """(axes (3, 3) rows, extents (3,)) of the faces' frame: the mean normal of
+    the largest face group, the mean normal of the largest group square to it
+    (within the angle of ``cos``) made orthogonal, and their cross product;
+    None without a square group."""
+    mean = np.stack([np.bincount(group, weights=w * canon[:, c]) for c in range(3)], 1)
+    mean /= np.maximum(np.linalg.norm(mean, axis=1), 1e-300)[:, None]
+    order = np.argsort(-gw, kind="stable")
+    a = mean[order[0]]
+    square = np.abs(mean[order] @ a) <= np.sqrt(1 - cos * cos)
+    if not square.any():
         return None
-    axes = axes[np.argsort(-np.asarray(extents), kind="stable")]
-    for i in range(2):
-        axes[i] *= np.sign(axes[i][np.argmax(np.abs(axes[i]))])
-    return np.stack([axes[0], axes[1], np.cross(axes[0], axes[1])], 1)
+    b = mean[order[np.argmax(square)]]
+    b = b - (b @ a) * a
+    b /= np.linalg.norm(b)
+    axes = np.stack([a, b, np.cross(a, b)])
+    return axes, np.ptp(vertices @ axes.T, axis=0)
 
 
 # superellipse exponents a slice may take: 2 is the ellipse, 40 all but a rectangle
