@@ -322,3 +322,28 @@ def test_small_split_file_colours_its_vertices(converted):
     assert sorted(split) == sorted(whole)
     for name, colour in split.items():  # linear bytes: within 1/255
         np.testing.assert_allclose(colour, whole[name], atol=0.5 / 255 + 1e-6)
+
+
+def test_a_plate_keeps_its_thickness(tmp_path):
+    """A 100 x 80 x 1.2 plate: int8 in its box would be 3 steps thick, a
+    third off; a plate puts the file in int16, and each LOD as read back is
+    within 5% of the plate's thickness (the figure stays int8, above)."""
+    import trimesh
+    from helpers import write_obj
+
+    m = trimesh.creation.box((100, 1.2, 80))
+    m = m.subdivide_to_size(10)
+    src = write_obj(tmp_path / "plate.obj", np.asarray(m.vertices), np.asarray(m.faces))
+    out = tmp_path / "plate.glb"
+    convert(src, out, lods=(7, 20))
+    assert_valid(out)
+    c = read_glb(out)
+    g = c.gltf
+    for node in g["nodes"]:
+        if "mesh" not in node:
+            continue
+        for prim in g["meshes"][node["mesh"]]["primitives"]:
+            assert g["accessors"][prim["attributes"]["POSITION"]]["componentType"] == 5122
+            pos = c.accessor(prim["attributes"]["POSITION"]).astype(np.float64)
+            world = pos[np.unique(c.accessor(prim["indices"]))] * node["scale"][0]
+            assert abs(np.ptp(world[:, 1]) - 1.2) < 0.06, np.ptp(world[:, 1])

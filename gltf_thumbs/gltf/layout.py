@@ -12,7 +12,9 @@ each its parts' strips joined by degenerate triangles (every piece at an even
 position: its winding kept); ``extras.parts`` lists ``[part, first, count]``.
 A vertex group may span boxes (each vertex in its box's frame).
 With ``colours`` the parts' colours are COLOR_0 (one material, a primitive per
-vertex group) and positions int16 in one box. The vertices of all LODs are one
+vertex group) and positions int16 in one box; so are the positions of a
+model with a plate (``thin``: a tray, a coin), whose thickness int8 gets
+wrong by a large share. The vertices of all LODs are one
 interleaved bufferView, an accessor set per vertex group (< 256 vertices: one
 byte an index); identical index data and meshes are stored once.
 See docs/decisions/gltf.md.
@@ -30,6 +32,9 @@ from .quantize import quantize as quantize_positions
 from .tube import join_strips
 
 GROUP_JSON = 200  # bytes of JSON a POSITION + NORMAL accessor pair costs, about
+# a part thinner than this many int8 steps of its box puts the file in int16 (``thin``)
+THIN_STEPS = 16
+THIN_SPAN = 0.5
 
 
 def baked_geometry(
@@ -41,11 +46,15 @@ def baked_geometry(
     ``colours``: part -> linear RGB, written as each vertex's COLOR_0: then every
     part has material 0, any parts can share a primitive, and quantized
     positions are int16 in one box (as precise as the boxes' int8 or more, one
-    node per LOD); None: the parts' colours are their materials."""
+    node per LOD); None: the parts' colours are their materials. A plate
+    (``thin``) puts the positions in int16 in one box as well."""
     budgets = [t.budget for t in thumbs]
     geoms = [parts[p] for p in sorted(parts)]
-    bits = 16 if colours else 8
     in_boxes = [geoms] if colours or not quantize else boxes(geoms)
+    wide = bool(colours) or (quantize and any(thin(box) for box in in_boxes))
+    if wide:  # int16 in one box: as precise as the boxes' int8 or more
+        in_boxes = [geoms]
+    bits = 16 if wide else 8
     box_of = {g.part: b for b, box in enumerate(in_boxes) for g in box}
     dequant = [(*dequantization(np.concatenate([g.positions for g in box]), bits), bits)
                if quantize else None for box in in_boxes]  # fmt: skip
@@ -82,6 +91,24 @@ def boxes(parts: list[PartGeometry]) -> list[list[PartGeometry]]:
         else:
             out.append([lo[g.part], hi[g.part], [g]])
     return [sorted(box[2], key=lambda g: g.part) for box in out]
+
+
+def thin(box: list[PartGeometry]) -> bool:
+    """Whether ``box`` holds a plate: a part that spans at least half the
+    box's width (its vertices' greatest principal extent) and is thinner (the
+    least) than THIN_STEPS of the box's int8 steps, so that int8 would get its
+    thickness wrong by a large share (a 3.2 mm tray 356 mm wide is 2.3 steps)."""
+    pos = np.concatenate([g.positions for g in box]).astype(np.float64)
+    width = float(np.ptp(pos, axis=0).max())
+    for g in box:
+        p = g.positions.astype(np.float64)
+        if len(p) < 3:
+            continue
+        p = p - p.mean(axis=0)
+        extent = np.ptp(p @ np.linalg.svd(p, full_matrices=False)[2].T, axis=0)
+        if extent[0] >= THIN_SPAN * width and extent[-1] < THIN_STEPS * width / 254:
+            return True
+    return False
 
 
 def _vertex_groups(parts: list[PartGeometry], budgets: list[int], unit_of, group_json: int):
