@@ -112,9 +112,9 @@ class DescribeOptions:
     max_slices: int = 96
     # a slice with fewer samples is interpolated from its neighbours
     min_samples_per_slice: int = 6
-    # slicing axis: "best" = the principal axis whose slices fit ellipses
-    # best (describe.best_axis), scored on axis_slices slabs, kept only when
-    # below axis_gain x the first axis' score; "pca" = the first axis (paper)
+    # slicing axis: "best" = of the principal axes and the faces' tube axis, the one whose
+    # slices fit ellipses best on axis_slices slabs, if under axis_gain x the first axis'
+    # score (describe.best_axis); "principal" = no tube axis; "pca" = the first (paper)
     axis: str = "best"
     axis_slices: int = 16
     axis_gain: float = 0.7

@@ -219,6 +219,38 @@ def test_a_block_with_a_slanted_fin_keeps_its_faces_frame():
     np.testing.assert_allclose(np.abs(bar.T @ part.rotation), np.eye(3)[[0, 2, 1]].T, atol=1e-6)
 
 
+def _slanted_tube(height: float, slope: float, n: int = 48, rows: int = 20):
+    """An open tube of radius 1 along z, its top end cut at ``slope`` (a limb
+    cut off obliquely at its attachment)."""
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    s = np.linspace(0, 1, rows + 1)[:, None]
+    v = np.stack([np.broadcast_to(np.cos(t), (rows + 1, n)), np.broadcast_to(np.sin(t), (rows + 1, n)),
+                  s * (height + slope * np.cos(t))], axis=2).reshape(-1, 3)  # fmt: skip
+    a = (np.arange(rows)[:, None] * n + np.arange(n)).ravel()
+    b = (np.arange(rows)[:, None] * n + (np.arange(n) + 1) % n).ravel()
+    f = np.concatenate([np.stack([a, b, b + n], 1), np.stack([a, b + n, a + n], 1)])
+    return v, f
+
+
+def test_an_obliquely_cut_tube_is_sliced_along_its_axis():
+    """PCA's axes of a tube cut at 45 degrees tilt by about 37 degrees; the
+    faces' normals are square to the tube's axis, and its slices are circles."""
+    import trimesh
+
+    v, f = _slanted_tube(2.0, 1.0)
+    turn = trimesh.transformations.rotation_matrix(0.7, [1, 2, 3])[:3, :3]
+    mesh = Mesh(v @ turn.T, f)
+    off = {}
+    for axis in ("best", "principal"):
+        [part] = describe(mesh, one_part(v, f), DescribeOptions(axis=axis)).parts
+        off[axis] = np.degrees(np.arccos(min(1.0, abs(part.rotation[:, 0] @ turn[:, 2]))))
+    assert off["best"] < 1.0 and off["principal"] > 10.0, off
+    from gltf_thumbs.errors import InputError
+
+    with pytest.raises(InputError, match="unknown axis"):
+        describe(mesh, one_part(v, f), DescribeOptions(axis="sideways"))
+
+
 def test_curved_parts_stay_ellipses():
     v, f = elliptic_cylinder(2.0, 1.0, 10.0)
     d = describe(Mesh(v, f), Decomposition(np.zeros(len(f), np.int32), 1))

@@ -5,7 +5,9 @@ Public entry point: ``describe(mesh, decomposition, options) -> PartsDescriptor`
 Per part: surface samples by area (``default_rng(seed + part)``: the same
 input, the same samples) and a frame: PCA axes, sign-fixed and right-handed,
 the slicing axis the one whose slices are closest to ellipses (a cup's axis
-of symmetry); a man-made part (most of its area square to its minimum-volume
+of symmetry), of the three principal axes and the axis the faces' normals
+are square to (``tube_frame``: a short tube's, where PCA's axes tie and
+spin); a man-made part (most of its area square to its minimum-volume
 box, ``flat_frame``) takes the box's axes, which do not spin when PCA's tie.
 The part's extent along the axis is cut into equal slabs. Per slice the
 skeleton point and radii RW, RH are the axis-aligned ellipse fitted by
@@ -33,6 +35,7 @@ from .man_made import fit_exponents, flat_frame
 
 RADII_RULES = ("fit", "extent", "auto")
 AXIS_SCORES = ("outline", "all")
+AXES = ("best", "principal", "pca")
 AXIS_SECTORS = 16  # angular sectors of a slice's outline in the best-axis score
 
 
@@ -44,6 +47,7 @@ def describe(
     face_area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     _check_choice("describe.radii", "rule", options.radii, RADII_RULES)
     _check_choice("describe.axis_score", "score", options.axis_score, AXIS_SCORES)
+    _check_choice("describe.axis", "axis", options.axis, AXES)
     labels = decomposition.face_labels
     part_area = np.bincount(labels, weights=face_area, minlength=decomposition.n_parts)
     total_area = max(part_area.sum(), 1e-300)
@@ -104,9 +108,33 @@ def _frame(points, triangles, areas, vertices, options: DescribeOptions):
     flat = flat_frame(triangles, areas, vertices, options)
     if flat is not None:
         return flat, center, True
-    if options.axis == "best":
-        rotation = best_axis(points, rotation, center, options)
+    if options.axis in ("best", "principal"):
+        tube = tube_frame(points, center, triangles, areas) if options.axis == "best" else None
+        rotation = best_axis(points, rotation, center, options, tube)
     return rotation, center, False
+
+
+def tube_frame(points, center, triangles, areas) -> np.ndarray | None:
+    """The frame of a tube's axis: the direction the faces' normals are most
+    nearly square to (the least eigenvector of their area-weighted
+    covariance: a cylinder's axis, and a surface of revolution's where its
+    sides slope less than 35 degrees off the axis), then the principal axes
+    of the cross-section. (3, 3) columns, right-handed; None without faces."""
+    nrm = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+    length = np.linalg.norm(nrm, axis=1)
+    ok = length > 0
+    if ok.sum() < 3:
+        return None
+    nrm, w = nrm[ok] / length[ok, None], areas[ok]
+    axis = np.linalg.eigh((nrm * w[:, None]).T @ nrm)[1][:, 0]
+    axis = axis * np.sign(axis[np.argmax(np.abs(axis))])
+    d = points - center
+    d = d - np.outer(d @ axis, axis)
+    b = np.linalg.eigh(d.T @ d)[1][:, 2]
+    b = b - (b @ axis) * axis
+    b = b / max(np.linalg.norm(b), 1e-300)
+    b = b * np.sign(b[np.argmax(np.abs(b))])
+    return np.stack([axis, b, np.cross(axis, b)], 1)
 
 
 def _slices(local, outline, lo: float, hi: float, n: int, man_made: bool, options: DescribeOptions):
@@ -125,12 +153,17 @@ def _slices(local, outline, lo: float, hi: float, n: int, man_made: bool, option
 
 
 def best_axis(
-    points: np.ndarray, rotation: np.ndarray, center: np.ndarray, options: DescribeOptions
+    points: np.ndarray,
+    rotation: np.ndarray,
+    center: np.ndarray,
+    options: DescribeOptions,
+    tube: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The PCA frame cycled so its axis 0 is the slicing axis that fits best.
+    """The PCA frame cycled so its axis 0 is the slicing axis that fits best,
+    or the ``tube`` frame (``tube_frame``) where that fits best.
 
     Each of the three principal axes (cyclic column orders, so the frame stays
-    right-handed) slices the part into ``options.axis_slices`` slabs; the score
+    right-handed), and the tube frame when given, slices the part into ``options.axis_slices`` slabs; the score
     (``axis_score="all"``) is every sample's mean distance to its slice's
     ellipse, approximated by ``|sqrt((dy/RW)^2 + (dz/RH)^2) - 1| * sqrt(RW *
     RH)``; ``"outline"`` (opt-in) is the mean distance of the slices' outlines
@@ -144,6 +177,8 @@ def best_axis(
     scores = []
     unsmoothed = replace(options, median_slices=0)  # the score: slices as they are
     frames = [rotation[:, [0, 1, 2]], rotation[:, [1, 2, 0]], rotation[:, [2, 0, 1]]]
+    if tube is not None:
+        frames.append(tube)
     for frame in frames:
         local = (points - center) @ frame
         lo, hi = float(local[:, 0].min()), float(local[:, 0].max())
