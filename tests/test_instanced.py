@@ -167,3 +167,22 @@ def test_gallery_draws_the_instanced_file(models, tmp_path):
     assert base64.b64decode(b64) == (folder / "figure.instanced.glb").read_bytes()
     html = (folder / "index.html").read_text()
     assert json.dumps("figure.glb")[1:-1] in html  # the download link is the baked file
+
+
+def test_instance_rotations_round_to_the_nearest_matrix():
+    """ROTATION is normalized int8; three.js composes the instance matrix from the
+    decoded quaternion without normalizing it, so each quaternion takes the rounding
+    whose matrix is nearest the rotation: never worse than plain rounding, and for
+    some much better (measured on 2000 random rotations: worst 0.034 -> 0.024)."""
+    from gltf_thumbs.gltf.rotation import quantized, rotation_matrix
+
+    q = np.random.default_rng(0).normal(size=(2000, 4))
+    q /= np.linalg.norm(q, axis=1)[:, None]
+
+    def error(c):
+        return np.sqrt(((rotation_matrix(c / 127) - rotation_matrix(q)) ** 2).sum(axis=(1, 2)))
+
+    ours, plain = error(quantized(q, 127)), error(np.round(q * 127))
+    assert (ours <= plain + 1e-12).all()
+    assert ours.max() < 0.025 < plain.max()
+    assert np.abs(quantized(q, 127)).max() <= 127

@@ -32,7 +32,7 @@ from ..types import PartsDescriptor, Thumbnail
 from .codec import Blob, encode_parts, encode_thumbnail
 from .container import pack_glb
 from .glb import part_colour
-from .rotation import quaternion
+from .rotation import quantized, quaternion
 from .tube import fit_rings, ring_x, tube_strip
 
 EXTENSION = "EXT_mesh_gpu_instancing"
@@ -355,7 +355,7 @@ def _instance_accessors(gltf, chunks, view, lod: Instances, sel, options, colors
     colours = np.array([part_colour(int(p), colors) for p in lod.part[sel]])
     columns = {
         "TRANSLATION": (lod.translation[sel].astype("<f4"), FLOAT, "VEC3", {}),
-        "ROTATION": (np.round(lod.rotation[sel] * rot_max).astype(rot_dtype), rot_type, "VEC4",
+        "ROTATION": (quantized(lod.rotation[sel], rot_max).astype(rot_dtype), rot_type, "VEC4",
                      {"normalized": True}),
         "SCALE": (lod.scale[sel].astype("<f4"), FLOAT, "VEC3", {}),
         "_COLOR_0": (np.round(colours * 255).astype(np.uint8), UBYTE, "VEC3", {"normalized": True}),

@@ -38,3 +38,17 @@ def rotation_matrix(q: np.ndarray) -> np.ndarray:
         np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
         np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
     ], -2)  # fmt: skip
+
+
+def quantized(q: np.ndarray, qmax: int) -> np.ndarray:
+    """(n, 4) integers (over ``qmax``: normalized int8 or int16) for the unit
+    quaternions ``q`` (n, 4): per quaternion, of the 16 roundings (each
+    component down or up), the one whose ``rotation_matrix`` as decoded, not
+    normalized (three.js composes instance matrices so), is nearest the true
+    rotation. Plain rounding leaves int8 quaternions up to 1% off unit
+    length: a 2% scale and a shear in such a viewer."""
+    q = np.asarray(q, np.float64)
+    ups = (np.arange(16)[:, None] >> np.arange(4)) & 1  # (16, 4)
+    cand = np.clip(np.floor(q * qmax)[:, None, :] + ups, -qmax, qmax)  # (n, 16, 4)
+    err = ((rotation_matrix(cand / qmax) - rotation_matrix(q)[:, None]) ** 2).sum(axis=(2, 3))
+    return cand[np.arange(len(q)), err.argmin(axis=1)]
