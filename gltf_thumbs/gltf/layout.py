@@ -32,7 +32,8 @@ from .quantize import quantize as quantize_positions
 from .tube import join_strips
 
 GROUP_JSON = 200  # bytes of JSON a POSITION + NORMAL accessor pair costs, about
-# a part thinner than this many int8 steps of its box puts the file in int16 (``thin``)
+# a plate, a part spanning at least THIN_SPAN of its box's width and thinner
+# than THIN_STEPS of the box's int8 steps, puts the file in int16 (``thin``)
 THIN_STEPS = 16
 THIN_SPAN = 0.5
 

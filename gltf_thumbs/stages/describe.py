@@ -31,7 +31,7 @@ import numpy as np
 from ..errors import InputError
 from ..options import DescribeOptions
 from ..types import Decomposition, Mesh, Part, PartsDescriptor
-from .frames import pca_frame, tube_frame
+from .frames import pca_frame, tube_frame, unit_normals
 from .man_made import fit_exponents, flat_frame
 
 RADII_RULES = ("fit", "extent", "auto")
@@ -45,7 +45,8 @@ def describe(
 ) -> PartsDescriptor:
     """Measure every part of ``mesh`` as labelled by ``decomposition``."""
     tri = mesh.vertices[mesh.faces]  # (m, 3, 3)
-    face_area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # 2 x area along the normal
+    face_area = 0.5 * np.linalg.norm(cross, axis=1)
     _check_choice("describe.radii", "rule", options.radii, RADII_RULES)
     _check_choice("describe.axis_score", "score", options.axis_score, AXIS_SCORES)
     _check_choice("describe.axis", "axis", options.axis, AXES)
@@ -61,7 +62,7 @@ def describe(
         faces = np.flatnonzero(labels == p)
         pts = sample_surface(tri[faces], face_area[faces], n_samples[p], options.seed + p)
         verts = mesh.vertices[np.unique(mesh.faces[faces])]
-        rotation, center, flat = _frame(pts, tri[faces], face_area[faces], verts, options)
+        rotation, center, flat = _frame(pts, cross[faces], face_area[faces], verts, options)
         man_made.append(flat)
         xs = (verts - center) @ rotation[:, 0]
         frames.append((rotation, center))
@@ -103,14 +104,16 @@ def _check_choice(name: str, what: str, value: str, choices: tuple[str, ...]) ->
         raise InputError(name, f"unknown {what} {value!r} (choose from {', '.join(choices)})")
 
 
-def _frame(points, triangles, areas, vertices, options: DescribeOptions):
-    """(rotation, centre, man-made?) of one part: its box's axes if man-made, else PCA's."""
+def _frame(points, cross, areas, vertices, options: DescribeOptions):
+    """(rotation, centre, man-made?) of one part: its box's axes if man-made, else PCA's.
+    ``cross``: its faces' edge cross products, ``areas`` their areas."""
     rotation, center = pca_frame(points)
-    flat = flat_frame(triangles, areas, vertices, options)
+    normals, areas = unit_normals(cross, areas)
+    flat = flat_frame(normals, areas, vertices, options)
     if flat is not None:
         return flat, center, True
     if options.axis in ("best", "principal"):
-        tube = tube_frame(points, center, triangles, areas) if options.axis == "best" else None
+        tube = tube_frame(points, center, normals, areas) if options.axis == "best" else None
         rotation = best_axis(points, rotation, center, options, tube)
     return rotation, center, False
 
@@ -141,8 +144,8 @@ def best_axis(
     or the ``tube`` frame (``tube_frame``) where that fits best.
 
     Each of the three principal axes (cyclic column orders, so the frame stays
-    right-handed), and the tube frame when given, slices the part into ``options.axis_slices`` slabs; the score
-    (``axis_score="all"``) is every sample's mean distance to its slice's
+    right-handed), and the tube frame when given, slices the part into
+    ``options.axis_slices`` slabs; the score (``axis_score="all"``) is every sample's mean distance to its slice's
     ellipse, approximated by ``|sqrt((dy/RW)^2 + (dz/RH)^2) - 1| * sqrt(RW *
     RH)``; ``"outline"`` (opt-in) is the mean distance of the slices' outlines
     to their ellipses (``_outline_distance``): a d-cylinder is solid, so a

@@ -1,9 +1,10 @@
 """Part frames for describe: principal axes and the faces' tube axis.
 
 Public: ``pca_frame(points)`` (the samples' principal axes, sign-fixed,
-right-handed) and ``tube_frame(points, center, triangles, areas)`` (the axis
-the faces' normals are square to, a candidate slicing axis of
-``describe.best_axis``). Measurements: docs/decisions/describe.md.
+right-handed), ``tube_frame(points, center, normals, areas)`` (the axis the
+faces' normals are square to, a candidate slicing axis of
+``describe.best_axis``) and ``unit_normals`` (the faces' unit normals, for it
+and ``man_made.flat_frame``). Measurements: docs/decisions/describe.md.
 """
 
 from __future__ import annotations
@@ -30,19 +31,24 @@ def pca_frame(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return axes, center
 
 
-def tube_frame(points, center, triangles, areas) -> np.ndarray | None:
-    """The frame of a tube's axis: the direction the faces' normals are most
-    nearly square to (the least eigenvector of their area-weighted
-    covariance: a cylinder's axis, and a surface of revolution's where its
-    sides slope less than 35 degrees off the axis), then the principal axes
-    of the cross-section. (3, 3) columns, right-handed; None without faces."""
-    nrm = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
-    length = np.linalg.norm(nrm, axis=1)
+def unit_normals(cross: np.ndarray, areas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(unit normals (k, 3), areas (k,)) of the faces with an area, from their
+    edge cross products ``cross`` (m, 3) and ``areas`` (m,)."""
+    length = np.linalg.norm(cross, axis=1)
     ok = length > 0
-    if ok.sum() < 3:
+    return cross[ok] / length[ok, None], areas[ok]
+
+
+def tube_frame(points, center, normals, areas) -> np.ndarray | None:
+    """The frame of a tube's axis: the direction the faces' unit ``normals``
+    (k, 3) are most nearly square to (the least eigenvector of their
+    covariance weighted by ``areas``: a cylinder's axis, and a surface of
+    revolution's where its sides slope less than 35 degrees off the axis),
+    then the principal axes of the cross-section. (3, 3) columns,
+    right-handed; None for fewer than 3 faces."""
+    if len(normals) < 3:
         return None
-    nrm, w = nrm[ok] / length[ok, None], areas[ok]
-    axis = np.linalg.eigh((nrm * w[:, None]).T @ nrm)[1][:, 0]
+    axis = np.linalg.eigh((normals * areas[:, None]).T @ normals)[1][:, 0]
     axis = axis * np.sign(axis[np.argmax(np.abs(axis))])
     d = points - center
     d = d - np.outer(d @ axis, axis)

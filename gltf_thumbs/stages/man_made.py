@@ -1,6 +1,6 @@
 """Man-made parts for describe: face-aligned frames and superellipse cross-sections.
 
-Public: ``flat_frame(triangles, areas, vertices, options)`` and
+Public: ``flat_frame(normals, areas, vertices, options)`` and
 ``fit_exponents(points, lo, hi, centers, radii)``, called by describe.py.
 
 A part made mostly of flat faces square to each other (a box, a bracket, a
@@ -24,9 +24,10 @@ from ..options import DescribeOptions
 
 
 def flat_frame(
-    triangles: np.ndarray, areas: np.ndarray, vertices: np.ndarray, options: DescribeOptions
+    normals: np.ndarray, areas: np.ndarray, vertices: np.ndarray, options: DescribeOptions
 ) -> np.ndarray | None:
     """Face-aligned axes (3, 3), columns, of a man-made part; None for any other part.
+    ``normals`` (k, 3): its faces' unit normals, ``areas`` (k,) theirs (``frames.unit_normals``).
 
     A part qualifies when at least ``options.flat_share`` of its area lies on
     faces within ``options.flat_deg`` of the three axes of its minimum-volume
@@ -41,10 +42,7 @@ def flat_frame(
     """
     if options.flat_share > 1 or len(vertices) < 4:
         return None
-    nrm = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
-    length = np.linalg.norm(nrm, axis=1)
-    ok = length > 0
-    nrm, w = nrm[ok] / length[ok, None], areas[ok]
+    nrm, w = normals, areas
     if not len(w) or w.sum() <= 0:
         return None
     canon = nrm * np.sign(nrm[np.arange(len(nrm)), np.abs(nrm).argmax(axis=1)])[:, None]
