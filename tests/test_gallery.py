@@ -585,8 +585,9 @@ COMPARE_JS = """async ({b64, size, shots}) => {
 def compare_models(tmp_path_factory) -> list[Path]:
     """The example figure and the table as glb.py writes them (a mesh per LOD and box of
     parts, joined strips per colour), quantized and float32, the figure's LOD 7 alone
-    (its colours per vertex, COLOR_0) and the figure's instanced glb."""
-    from test_viewers import _table_obj
+    (its colours per vertex, COLOR_0), the figure's instanced glb and a board
+    beside a ball (two vertex views: int16 and int8)."""
+    from test_viewers import _plate_ball_obj, _table_obj
 
     from gltf_thumbs import example
     from gltf_thumbs.options import GeometryOptions, Options
@@ -616,6 +617,11 @@ def compare_models(tmp_path_factory) -> list[Path]:
     opts = dataclasses.replace(Options(), instanced=InstancedOptions(enabled=True))
     convert(d / "figure.obj", d / "figure_i.glb", lods=(7, 20, 50), options=opts)
     out.append(instanced_path(d / "figure_i.glb"))
+    _plate_ball_obj(d / "plates.obj")
+    convert(d / "plates.obj", d / "plates.glb", lods=(7, 20, 50))
+    views = read_glb(d / "plates.glb").gltf["bufferViews"]
+    assert sorted(v["byteStride"] for v in views if "byteStride" in v) == [8, 12]
+    out.append(d / "plates.glb")
     return out
 
 

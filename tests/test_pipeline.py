@@ -347,3 +347,39 @@ def test_a_plate_keeps_its_thickness(tmp_path):
             pos = c.accessor(prim["attributes"]["POSITION"]).astype(np.float64)
             world = pos[np.unique(c.accessor(prim["indices"]))] * node["scale"][0]
             assert abs(np.ptp(world[:, 1]) - 1.2) < 0.06, np.ptp(world[:, 1])
+
+
+def test_only_the_plates_box_is_int16(tmp_path):
+    """A plate and, far from it, a ball: the ball's box stays int8 in its
+    own vertex view (a stride of 8 bytes), only the plate's box is int16
+    (12), and the plate keeps its thickness. (Every part int16 in one box,
+    the other layout glb_bytes tries, is larger here.)"""
+    import trimesh
+    from helpers import write_obj
+
+    plate = trimesh.creation.box((100, 1.2, 80)).subdivide_to_size(10)
+    ball = trimesh.creation.icosphere(2, 12).apply_translation((300, 0, 0))
+    m = trimesh.util.concatenate([plate, ball])
+    src = write_obj(tmp_path / "plate_ball.obj", np.asarray(m.vertices), np.asarray(m.faces))
+    out = tmp_path / "plate_ball.glb"
+    convert(src, out, lods=(7, 20))
+    assert_valid(out)
+    c = read_glb(out)
+    g = c.gltf
+    strides = sorted(v["byteStride"] for v in g["bufferViews"] if "byteStride" in v)
+    assert strides == [8, 12], strides
+    seen = set()
+    for node in g["nodes"]:
+        if "mesh" not in node:
+            continue
+        for prim in g["meshes"][node["mesh"]]["primitives"]:
+            acc = g["accessors"][prim["attributes"]["POSITION"]]
+            pos = c.accessor(prim["attributes"]["POSITION"]).astype(np.float64)
+            world = pos[np.unique(c.accessor(prim["indices"]))] * node["scale"][0]
+            world += node["translation"]
+            is_plate = world[:, 0].max() < 100
+            assert acc["componentType"] == (5122 if is_plate else 5120)
+            if is_plate:
+                assert abs(np.ptp(world[:, 1]) - 1.2) < 0.06, np.ptp(world[:, 1])
+            seen.add(is_plate)
+    assert seen == {True, False}

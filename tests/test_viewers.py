@@ -1,7 +1,8 @@
 """Our glbs in viewers we did not write: three.js, f3d, trimesh, pygltflib, the validator.
 
-Models: the bundled example figure (gltf_thumbs.example) and a generated
-table (a box top on four cylinder legs, five pieces), both converted by the
+Models: the bundled example figure (gltf_thumbs.example), a generated
+table (a box top on four cylinder legs, five pieces) and a board beside a
+ball (two vertex views: the board's box int16, the ball's int8), each converted by the
 pipeline with LODs 7, 20, 50 and ``--split`` (so triangle strips, mode 5,
 shared interleaved vertices, one scene per LOD).
 
@@ -66,21 +67,35 @@ def _table_obj(path: Path) -> Path:
     return path
 
 
+def _plate_ball_obj(path: Path) -> Path:
+    """A board 12 mm thick beside a ball: the board's box int16, the ball's int8."""
+    import trimesh
+
+    board = trimesh.creation.box((1.0, 0.8, 0.012)).subdivide_to_size(0.1)  # faces the camera
+    ball = trimesh.creation.icosphere(2, 0.15).apply_translation((1.2, 0, 0))
+    trimesh.util.concatenate([board, ball]).export(path)
+    return path
+
+
 @pytest.fixture(scope="module")
 def models(tmp_path_factory) -> dict[str, Path]:
     from gltf_thumbs import example
+    from gltf_thumbs.gltf.glb import read_glb
     from gltf_thumbs.options import Options, WriteOptions
     from gltf_thumbs.pipeline import convert
 
     d = tmp_path_factory.mktemp("viewers")
     example.write_obj(str(d / "figure.obj"))
     _table_obj(d / "table.obj")
+    _plate_ball_obj(d / "plates.obj")
     opts = dataclasses.replace(Options(), write=WriteOptions(split=True))
     out = {}
-    for name in ("figure", "table"):
+    for name in ("figure", "table", "plates"):
         convert(d / f"{name}.obj", d / f"{name}.glb", lods=(7, 20, 50), options=opts)
         out[name] = d / f"{name}.glb"
     out["figure.lod7"] = d / "figure.lod7.glb"  # colours per vertex (COLOR_0), int16
+    views = read_glb(out["plates"], require_descriptor=False).gltf["bufferViews"]
+    assert sorted(v["byteStride"] for v in views if "byteStride" in v) == [8, 12]
     return out
 
 
@@ -244,7 +259,7 @@ def _save_failure(name: str, web: np.ndarray, py: np.ndarray) -> Path:
     return path
 
 
-@pytest.mark.parametrize("name", ["figure", "table", "figure.lod7"])
+@pytest.mark.parametrize("name", ["figure", "table", "figure.lod7", "plates"])
 @pytest.mark.browser
 @pytest.mark.gl
 def test_three_loads_every_lod_and_matches_pyrender(models, browser, name):
@@ -328,7 +343,7 @@ def _f3d_render(paths: list[Path]) -> list[np.ndarray]:
     return [np.load(f"{p}.f3d.npy") for p in paths]
 
 
-@pytest.mark.parametrize("name", ["figure", "table"])
+@pytest.mark.parametrize("name", ["figure", "table", "plates"])
 @pytest.mark.gl
 def test_f3d_renders_each_file_and_reads_strips(models, tmp_path, name):
     files = _files(models[name])
@@ -362,7 +377,7 @@ def _trimesh_triangles(scene) -> np.ndarray:
     return _canonical(np.concatenate(tris))
 
 
-@pytest.mark.parametrize("name", ["figure", "table"])
+@pytest.mark.parametrize("name", ["figure", "table", "plates"])
 def test_trimesh_reads_and_writes_the_same_triangles(models, tmp_path, name):
     import trimesh
 
@@ -382,7 +397,7 @@ def test_trimesh_reads_and_writes_the_same_triangles(models, tmp_path, name):
     assert np.allclose(got, _our_triangles(models[name], "lod50"), atol=1e-5)
 
 
-@pytest.mark.parametrize("name", ["figure", "table"])
+@pytest.mark.parametrize("name", ["figure", "table", "plates"])
 def test_pygltflib_round_trip_keeps_every_lod(models, tmp_path, name):
     import pygltflib as g
 
@@ -417,6 +432,6 @@ def test_descriptor_survives_pygltflib_round_trip(models, tmp_path):
     }
 
 
-@pytest.mark.parametrize("name", ["figure", "table"])
+@pytest.mark.parametrize("name", ["figure", "table", "plates"])
 def test_validator_clean_on_every_file(models, name):
     assert_valid(*_files(models[name]))

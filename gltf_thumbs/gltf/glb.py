@@ -32,7 +32,7 @@ from ..options import DESCRIPTOR_VERSION, EXTRAS_KEY
 from ..types import Geometry, PartGeometry, PartsDescriptor, Thumbnail
 from .codec import Blob, decode_parts, decode_thumbnail, encode_parts, encode_thumbnail
 from .container import COMPONENT_DTYPE, TYPE_WIDTH, Accessors, pack_glb, unpack_glb
-from .layout import baked_geometry
+from .layout import baked_geometry, plated
 
 __all__ = ["COMPONENT_DTYPE", "TYPE_WIDTH", "pack_glb", "glb_bytes", "read_glb", "write_glb"]
 
@@ -88,6 +88,10 @@ def glb_bytes(
     thumbs.sort(key=lambda t: t.budget)
     args = (descriptor, geometry, source, thumbs, quantize, settings, colors)
     by_material = _glb(*args, vertex_colours=False)
+    # a plate's box is int16, the others int8; or every part int16 in one box
+    one_box = _glb(*args, vertex_colours=False, one_box=True) if quantize else None
+    if one_box is not None and len(one_box) < len(by_material):
+        by_material = one_box
     shown = {p for t in thumbs for p in t.parts_kept}
     if not all(_bytes_keep(part_colour(p, colors)) for p in shown):
         return by_material
@@ -107,8 +111,16 @@ def _bytes_keep(colour) -> bool:
     return bool(np.abs(srgb(q) - srgb(colour)).max() * 255 <= 2)
 
 
-def _glb(descriptor, geometry, source, thumbs, quantize, settings, colors, vertex_colours):
-    """``glb_bytes`` of ``thumbs`` with the colours as materials or as COLOR_0."""
+def _glb(descriptor, geometry, source, thumbs, quantize, settings, colors, vertex_colours,
+         one_box=False):  # fmt: skip
+    """``glb_bytes`` of ``thumbs`` with the colours as materials or as COLOR_0;
+    ``one_box``: a plate puts every part in int16 in one box (None: no plate)."""
+    shown = sorted({p for t in thumbs for p in t.parts_kept})
+    # a file of some LODs only (--split) keeps only the vertices they use
+    by_part = {g.part: g for g in geometry.parts}
+    by_part = {p: _used_only(by_part[p], [t.budget for t in thumbs]) for p in shown}
+    if one_box and not plated(list(by_part.values())):
+        return None
     blob = Blob()
     gltf: dict = {
         "asset": {"version": "2.0", "generator": f"gltf-thumbs {__version__}"},
@@ -123,7 +135,6 @@ def _glb(descriptor, geometry, source, thumbs, quantize, settings, colors, verte
     if descriptor is not None:
         gltf["extras"] = {EXTRAS_KEY: encode_parts(descriptor, blob, source, settings)}
 
-    shown = sorted({p for t in thumbs for p in t.parts_kept})
     # one material per colour: parts past the palette's length share them
     colours = list(dict.fromkeys(part_colour(p, colors) for p in shown))
     gltf["materials"] = [_material(c) for c in colours]
@@ -133,10 +144,7 @@ def _glb(descriptor, geometry, source, thumbs, quantize, settings, colors, verte
         gltf["materials"] = [{"pbrMetallicRoughness": {"metallicFactor": 0}}]
         per_vertex = {p: part_colour(p, colors) for p in shown}
         material_of = dict.fromkeys(shown, 0)
-    # a file of some LODs only (--split) keeps only the vertices they use
-    by_part = {g.part: g for g in geometry.parts}
-    by_part = {p: _used_only(by_part[p], [t.budget for t in thumbs]) for p in shown}
-    nodes = baked_geometry(gltf, blob, thumbs, by_part, material_of, quantize, per_vertex)
+    nodes = baked_geometry(gltf, blob, thumbs, by_part, material_of, quantize, per_vertex, one_box)
     for t, node in zip(thumbs, nodes):
         gltf["scenes"].append(
             {"name": t.name, "nodes": [node], "extras": {EXTRAS_KEY: encode_thumbnail(t, blob)}}

@@ -1,9 +1,9 @@
 """The baked glb's geometry: vertex accessors, one mesh per LOD and box, joined strips.
 
 Public: ``baked_geometry(gltf, blob, thumbs, parts, material_of, quantize,
-colours)`` fills ``gltf``'s nodes, meshes, accessors and the vertex and index
+colours, one_box)`` fills ``gltf``'s nodes, meshes, accessors and the vertex and index
 bufferViews of ``blob`` and returns each LOD's node (glb.py writes the rest);
-``boxes``. Quantized, the parts are put in boxes none wider than the widest
+``boxes``, ``plated``. Quantized, the parts are put in boxes none wider than the widest
 part (``boxes``), int8 positions in each box's 254 steps under a node's
 translation and uniform scale (so no vertex is coarser than the widest part's
 own step); a LOD is a node with one child node and mesh per box (one box: the
@@ -12,11 +12,11 @@ each its parts' strips joined by degenerate triangles (every piece at an even
 position: its winding kept); ``extras.parts`` lists ``[part, first, count]``.
 A vertex group may span boxes (each vertex in its box's frame).
 With ``colours`` the parts' colours are COLOR_0 (one material, a primitive per
-vertex group) and positions int16 in one box; so are the positions of a
-model with a plate (``thin``: a tray, a coin), whose thickness int8 gets
-wrong by a large share. The vertices of all LODs are one
-interleaved bufferView, an accessor set per vertex group (< 256 vertices: one
-byte an index); identical index data and meshes are stored once.
+vertex group) and positions int16 in one box; a box holding a plate (``thin``:
+a tray, a coin, whose thickness int8 gets wrong by a large share) is int16
+too, the other boxes int8. The vertices of all LODs are one interleaved
+bufferView per bit depth, an accessor set per vertex group (< 256 vertices:
+one byte an index); identical index data and meshes are stored once.
 See docs/decisions/gltf.md.
 """
 
@@ -33,13 +33,20 @@ from .tube import join_strips
 
 GROUP_JSON = 200  # bytes of JSON a POSITION + NORMAL accessor pair costs, about
 # a plate, a part spanning at least THIN_SPAN of its box's width and thinner
-# than THIN_STEPS of the box's int8 steps, puts the file in int16 (``thin``)
+# than THIN_STEPS of the box's int8 steps, puts its box in int16 (``thin``)
 THIN_STEPS = 16
 THIN_SPAN = 0.5
 
 
 def baked_geometry(
-    gltf: dict, blob: Blob, thumbs, parts: dict, material_of: dict, quantize: bool, colours=None
+    gltf: dict,
+    blob: Blob,
+    thumbs,
+    parts: dict,
+    material_of: dict,
+    quantize: bool,
+    colours=None,
+    one_box: bool = False,
 ):
     """Append the vertex accessors and the nodes and meshes of every LOD of ``thumbs``;
     returns the LOD nodes. ``parts``: part -> PartGeometry (the vertices used only).
@@ -47,25 +54,31 @@ def baked_geometry(
     ``colours``: part -> linear RGB, written as each vertex's COLOR_0: then every
     part has material 0, any parts can share a primitive, and quantized
     positions are int16 in one box (as precise as the boxes' int8 or more, one
-    node per LOD); None: the parts' colours are their materials. A plate
-    (``thin``) puts the positions in int16 in one box as well."""
+    node per LOD); None: the parts' colours are their materials. A box holding
+    a plate (``thin``) is int16 as well; ``one_box``: then every part is, in
+    one box (fewer nodes and primitives: smaller when the plate is most of
+    the vertices; glb.py keeps the smaller file)."""
     budgets = [t.budget for t in thumbs]
     geoms = [parts[p] for p in sorted(parts)]
     in_boxes = [geoms] if colours or not quantize else boxes(geoms)
-    wide = bool(colours) or (quantize and any(thin(box) for box in in_boxes))
-    if wide:  # int16 in one box: as precise as the boxes' int8 or more
-        in_boxes = [geoms]
-    bits = 16 if wide else 8
+    # int16 for vertex colours (one box) and for a box holding a plate; int8 else
+    bits = [16 if colours or (quantize and thin(box)) else 8 for box in in_boxes]
+    if one_box and 16 in bits:
+        in_boxes, bits = [geoms], [16]
     box_of = {g.part: b for b, box in enumerate(in_boxes) for g in box}
-    dequant = [(*dequantization(np.concatenate([g.positions for g in box]), bits), bits)
-               if quantize else None for box in in_boxes]  # fmt: skip
-    # a vertex group may span boxes (each vertex in its box's frame: a primitive
-    # draws only its box's); with vertex colours a group costs its own primitive
-    # in every LOD as well (~190 B each) and its COLOR_0 accessor
+    dequant = [(*dequantization(np.concatenate([g.positions for g in box]), n), n)
+               if quantize else None for box, n in zip(in_boxes, bits)]  # fmt: skip
+    # a vertex group may span boxes of one bit depth (each vertex in its box's
+    # frame: a primitive draws only its box's); with vertex colours a group
+    # costs its own primitive in every LOD as well (~190 B each) and its
+    # COLOR_0 accessor. Each bit depth is one interleaved view (one stride).
     unit = (lambda p: p) if colours else material_of.get
     cost = GROUP_JSON + (100 + 190 * len(budgets) if colours else 0)
-    groups = _vertex_groups(geoms, budgets, unit, cost)
-    vertices = _vertex_accessors(gltf, blob, groups, box_of, dequant, colours)
+    vertices = {}
+    for n in sorted(set(bits)):
+        members = [g for g in geoms if bits[box_of[g.part]] == n]
+        groups = _vertex_groups(members, budgets, unit, cost)
+        vertices.update(_vertex_accessors(gltf, blob, groups, box_of, dequant, colours))
     return _lod_nodes(gltf, blob, thumbs, parts, vertices, material_of, dequant)
 
 
@@ -92,6 +105,13 @@ def boxes(parts: list[PartGeometry]) -> list[list[PartGeometry]]:
         else:
             out.append([lo[g.part], hi[g.part], [g]])
     return [sorted(box[2], key=lambda g: g.part) for box in out]
+
+
+def plated(parts: list[PartGeometry]) -> bool:
+    """Whether ``parts`` fall in several boxes, one holding a plate (``thin``):
+    then every part in int16 in one box is the other layout to try."""
+    in_boxes = boxes(parts)
+    return len(in_boxes) > 1 and any(thin(box) for box in in_boxes)
 
 
 def thin(box: list[PartGeometry]) -> bool:
