@@ -585,7 +585,8 @@ COMPARE_JS = """async ({b64, size, shots}) => {
 def compare_models(tmp_path_factory) -> list[Path]:
     """The example figure and the table as glb.py writes them (a mesh per LOD and box of
     parts, joined strips per colour), quantized and float32, the figure's LOD 7 alone
-    (its colours per vertex, COLOR_0), the figure's instanced glb and a board
+    (its colours per vertex, COLOR_0, int16) and the table's (COLOR_0, int8),
+    the figure's instanced glb and a board
     beside a ball (two vertex views: int16 and int8)."""
     from test_viewers import _plate_ball_obj, _table_obj
 
@@ -611,6 +612,13 @@ def compare_models(tmp_path_factory) -> list[Path]:
     prims = [p for m in read_glb(d / "figure_7.glb").gltf["meshes"] for p in m["primitives"]]
     assert all("COLOR_0" in p["attributes"] for p in prims)
     out.append(d / "figure_7.glb")
+    # the table's LOD 7: COLOR_0 with int8 positions in its box
+    convert(d / "table.obj", d / "table_7.glb", lods=(7,))
+    g = read_glb(d / "table_7.glb").gltf
+    prims = [p for m in g["meshes"] for p in m["primitives"]]
+    assert all("COLOR_0" in p["attributes"] for p in prims)
+    assert {g["accessors"][p["attributes"]["POSITION"]]["componentType"] for p in prims} == {5120}
+    out.append(d / "table_7.glb")
     # and the instanced figure (EXT_mesh_gpu_instancing: glview expands the instances)
     from gltf_thumbs.gltf.instanced import instanced_path
 

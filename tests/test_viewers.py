@@ -94,6 +94,13 @@ def models(tmp_path_factory) -> dict[str, Path]:
         convert(d / f"{name}.obj", d / f"{name}.glb", lods=(7, 20, 50), options=opts)
         out[name] = d / f"{name}.glb"
     out["figure.lod7"] = d / "figure.lod7.glb"  # colours per vertex (COLOR_0), int16
+    out["table.lod7"] = d / "table.lod7.glb"  # COLOR_0 with int8 positions
+    for name, ctype in (("figure.lod7", 5122), ("table.lod7", 5120)):
+        g = read_glb(out[name], require_descriptor=False).gltf
+        prims = [p for m in g["meshes"] for p in m["primitives"]]
+        assert all("COLOR_0" in p["attributes"] for p in prims)
+        types = {g["accessors"][p["attributes"]["POSITION"]]["componentType"] for p in prims}
+        assert types == {ctype}, (name, types)
     views = read_glb(out["plates"], require_descriptor=False).gltf["bufferViews"]
     assert sorted(v["byteStride"] for v in views if "byteStride" in v) == [8, 12]
     return out
@@ -259,7 +266,7 @@ def _save_failure(name: str, web: np.ndarray, py: np.ndarray) -> Path:
     return path
 
 
-@pytest.mark.parametrize("name", ["figure", "table", "figure.lod7", "plates"])
+@pytest.mark.parametrize("name", ["figure", "table", "figure.lod7", "table.lod7", "plates"])
 @pytest.mark.browser
 @pytest.mark.gl
 def test_three_loads_every_lod_and_matches_pyrender(models, browser, name):

@@ -79,24 +79,27 @@ def glb_bytes(
     ``descriptor`` None leaves the parts descriptor out (the ``--split`` files).
 
     The part colours are materials (one per colour, a primitive per colour and
-    box and LOD, int8 positions per box of parts) or each vertex's COLOR_0 (one
-    white material, a primitive per vertex group and LOD, int16 positions in
-    one box: 12 or 16 bytes a vertex), whichever file is smaller: vertex
-    colours win for files of few vertices and several colours (most LOD 7 files).
+    box and LOD) or each vertex's COLOR_0 (one white material, a primitive per
+    vertex group, box and LOD; 4 bytes more a vertex), the positions int8 per
+    box of parts (int16 for a box holding a plate) or int16 in one box (fewer
+    nodes and primitives), whichever file is smaller: vertex colours win for
+    files of few vertices and several colours (most LOD 7 files).
     """
     thumbs = [t for t in geometry.thumbnails if budgets is None or t.budget in budgets]
     thumbs.sort(key=lambda t: t.budget)
     args = (descriptor, geometry, source, thumbs, quantize, settings, colors)
-    by_material = _glb(*args, vertex_colours=False)
-    # a plate's box is int16, the others int8; or every part int16 in one box
-    one_box = _glb(*args, vertex_colours=False, one_box=True) if quantize else None
-    if one_box is not None and len(one_box) < len(by_material):
-        by_material = one_box
+    # materials in boxes (int8; int16 for a plate's box); with a plate also
+    # every part int16 in one box; vertex colours in one box (int16) and,
+    # quantized, in the boxes: the smallest file (the first of a tie)
+    files = [_glb(*args, vertex_colours=False)]
+    if quantize:
+        files.append(_glb(*args, vertex_colours=False, one_box=True))
     shown = {p for t in thumbs for p in t.parts_kept}
-    if not all(_bytes_keep(part_colour(p, colors)) for p in shown):
-        return by_material
-    by_vertex = _glb(*args, vertex_colours=True)
-    return by_vertex if len(by_vertex) < len(by_material) else by_material
+    if all(_bytes_keep(part_colour(p, colors)) for p in shown):
+        files.append(_glb(*args, vertex_colours=True, one_box=True))
+        if quantize:
+            files.append(_glb(*args, vertex_colours=True))
+    return min((f for f in files if f is not None), key=len)
 
 
 def _bytes_keep(colour) -> bool:
@@ -114,13 +117,14 @@ def _bytes_keep(colour) -> bool:
 def _glb(descriptor, geometry, source, thumbs, quantize, settings, colors, vertex_colours,
          one_box=False):  # fmt: skip
     """``glb_bytes`` of ``thumbs`` with the colours as materials or as COLOR_0;
-    ``one_box``: a plate puts every part in int16 in one box (None: no plate)."""
+    ``one_box``: every part in int16 in one box (None for materials without
+    a plate: then the boxes are all int8 already)."""
     shown = sorted({p for t in thumbs for p in t.parts_kept})
     # a file of some LODs only (--split) keeps only the vertices they use
     by_part = {g.part: g for g in geometry.parts}
     by_part = {p: _used_only(by_part[p], [t.budget for t in thumbs]) for p in shown}
-    if one_box and not plated(list(by_part.values())):
-        return None
+    if one_box and quantize and not vertex_colours and not plated(list(by_part.values())):
+        return None  # materials in one box: only the alternative to a plate's box
     blob = Blob()
     gltf: dict = {
         "asset": {"version": "2.0", "generator": f"gltf-thumbs {__version__}"},

@@ -12,9 +12,9 @@ each its parts' strips joined by degenerate triangles (every piece at an even
 position: its winding kept); ``extras.parts`` lists ``[part, first, count]``.
 A vertex group may span boxes (each vertex in its box's frame).
 With ``colours`` the parts' colours are COLOR_0 (one material, a primitive per
-vertex group) and positions int16 in one box; a box holding a plate (``thin``:
-a tray, a coin, whose thickness int8 gets wrong by a large share) is int16
-too, the other boxes int8. The vertices of all LODs are one interleaved
+vertex group and box). A box holding a plate (``thin``: a tray, a coin,
+whose thickness int8 gets wrong by a large share) is int16, the other boxes
+int8; ``one_box`` puts every part in int16 in one box instead. The vertices of all LODs are one interleaved
 bufferView per bit depth, an accessor set per vertex group (< 256 vertices:
 one byte an index); identical index data and meshes are stored once.
 See docs/decisions/gltf.md.
@@ -52,18 +52,17 @@ def baked_geometry(
     returns the LOD nodes. ``parts``: part -> PartGeometry (the vertices used only).
 
     ``colours``: part -> linear RGB, written as each vertex's COLOR_0: then every
-    part has material 0, any parts can share a primitive, and quantized
-    positions are int16 in one box (as precise as the boxes' int8 or more, one
-    node per LOD); None: the parts' colours are their materials. A box holding
-    a plate (``thin``) is int16 as well; ``one_box``: then every part is, in
-    one box (fewer nodes and primitives: smaller when the plate is most of
-    the vertices; glb.py keeps the smaller file)."""
+    part has material 0 and the parts of a box can share a primitive; None:
+    the parts' colours are their materials. Quantized positions are int8 in
+    each box, int16 in a box holding a plate (``thin``); ``one_box``: int16
+    in one box (as precise as the boxes' int8 or more; fewer nodes and
+    primitives: glb.py writes the layouts and keeps the smallest file)."""
     budgets = [t.budget for t in thumbs]
     geoms = [parts[p] for p in sorted(parts)]
-    in_boxes = [geoms] if colours or not quantize else boxes(geoms)
-    # int16 for vertex colours (one box) and for a box holding a plate; int8 else
-    bits = [16 if colours or (quantize and thin(box)) else 8 for box in in_boxes]
-    if one_box and 16 in bits:
+    if quantize and not one_box:  # int16 for a box holding a plate, int8 else
+        in_boxes = boxes(geoms)
+        bits = [16 if thin(box) else 8 for box in in_boxes]
+    else:
         in_boxes, bits = [geoms], [16]
     box_of = {g.part: b for b, box in enumerate(in_boxes) for g in box}
     dequant = [(*dequantization(np.concatenate([g.positions for g in box]), n), n)
