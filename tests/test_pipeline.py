@@ -337,16 +337,23 @@ def test_a_plate_keeps_its_thickness(tmp_path):
     out = tmp_path / "plate.glb"
     convert(src, out, lods=(7, 20))
     assert_valid(out)
-    c = read_glb(out)
+    for ctype, world in _drawn_positions(out):
+        assert ctype == 5122
+        assert abs(np.ptp(world[:, 1]) - 1.2) < 0.06, np.ptp(world[:, 1])
+
+
+def _drawn_positions(glb):
+    """(position componentType, (n, 3) world positions it draws) per primitive of ``glb``."""
+    c = read_glb(glb)
     g = c.gltf
     for node in g["nodes"]:
         if "mesh" not in node:
             continue
         for prim in g["meshes"][node["mesh"]]["primitives"]:
-            assert g["accessors"][prim["attributes"]["POSITION"]]["componentType"] == 5122
             pos = c.accessor(prim["attributes"]["POSITION"]).astype(np.float64)
             world = pos[np.unique(c.accessor(prim["indices"]))] * node["scale"][0]
-            assert abs(np.ptp(world[:, 1]) - 1.2) < 0.06, np.ptp(world[:, 1])
+            ctype = g["accessors"][prim["attributes"]["POSITION"]]["componentType"]
+            yield ctype, world + node["translation"]
 
 
 def test_only_the_plates_box_is_int16(tmp_path):
@@ -364,22 +371,14 @@ def test_only_the_plates_box_is_int16(tmp_path):
     out = tmp_path / "plate_ball.glb"
     convert(src, out, lods=(7, 20))
     assert_valid(out)
-    c = read_glb(out)
-    g = c.gltf
-    strides = sorted(v["byteStride"] for v in g["bufferViews"] if "byteStride" in v)
+    views = read_glb(out).gltf["bufferViews"]
+    strides = sorted(v["byteStride"] for v in views if "byteStride" in v)
     assert strides == [8, 12], strides
     seen = set()
-    for node in g["nodes"]:
-        if "mesh" not in node:
-            continue
-        for prim in g["meshes"][node["mesh"]]["primitives"]:
-            acc = g["accessors"][prim["attributes"]["POSITION"]]
-            pos = c.accessor(prim["attributes"]["POSITION"]).astype(np.float64)
-            world = pos[np.unique(c.accessor(prim["indices"]))] * node["scale"][0]
-            world += node["translation"]
-            is_plate = world[:, 0].max() < 100
-            assert acc["componentType"] == (5122 if is_plate else 5120)
-            if is_plate:
-                assert abs(np.ptp(world[:, 1]) - 1.2) < 0.06, np.ptp(world[:, 1])
-            seen.add(is_plate)
+    for ctype, world in _drawn_positions(out):
+        is_plate = world[:, 0].max() < 100
+        assert ctype == (5122 if is_plate else 5120)
+        if is_plate:
+            assert abs(np.ptp(world[:, 1]) - 1.2) < 0.06, np.ptp(world[:, 1])
+        seen.add(is_plate)
     assert seen == {True, False}
