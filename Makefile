@@ -42,7 +42,7 @@ bench: setup ## time each stage and size each glb over the corpus
 	$(PY) bench/bench_pipeline.py --corpus $(CORPUS)
 
 .PHONY: bench-decompose
-bench-decompose: setup ## decomposition vs the PSB human segmentations on the held-out psb/ models: RI error per model/category, leave-one-category-out, shuffle RI, s/model
+bench-decompose: setup ## decomposition vs the PSB human segmentations on the held-out psb/ models: RI error per model/category, leave-one-category-out, shuffle RI, s/model, the targets met/missed
 	$(PY) bench/bench_decompose.py --corpus $(CORPUS)
 
 .PHONY: fit-decompose

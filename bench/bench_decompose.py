@@ -162,6 +162,8 @@ def main(argv=None) -> int:
         )
     rows = [score_model(corpus, e, opts, fit.get("loco", {}), args) for e in entries]
     print_table(rows, "held out (psb/: never used for fitting)")
+    if len({r["category"] for r in rows}) > 1:
+        print_targets(rows)
     if args.train:
         args.quiet = True
         trows = [score_model(corpus, e, opts, {}, args) for e in train]
@@ -279,6 +281,39 @@ def print_table(rows: list[dict], title: str) -> None:
         f"{statistics.median([r['wall'] for r in rows]):.3f} s on this host, load "
         f"{os.getloadavg()[0]:.1f})"
     )
+
+
+def print_targets(rows: list[dict]) -> None:
+    """Issue 14's targets on the held-out rows, each as met / missed, to four
+    decimals (a category at 0.2204 prints as 0.220 in the table)."""
+    cats = sorted({r["category"] for r in rows})
+
+    def by_cat(key):
+        return {c: float(np.mean([r[key] for r in rows if r["category"] == c])) for c in cats}
+
+    ours, loco = by_cat("ours"), by_cat("loco")
+    worst, worst_loco = max(cats, key=ours.get), max(cats, key=loco.get)
+    mean = float(np.mean([r["ours"] for r in rows]))
+    mean_loco = float(np.mean([r["loco"] for r in rows]))
+    shuffle = max(r["shuffle"] for r in rows)
+    mid = [r["time"] for r in rows if 10_000 <= r["faces"] <= 30_000]
+    targets = [
+        ("mean RI error <= 0.12", f"{mean:.4f}", mean <= 0.12),
+        ("no category above 0.22", f"{worst} {ours[worst]:.4f}", ours[worst] <= 0.22),
+        ("leave-one-category-out mean within 0.02 of the mean",
+         f"{mean_loco:.4f} ({mean_loco - mean:+.4f})", mean_loco - mean <= 0.02),
+        ("leave-one-category-out: no category above 0.22 + 0.02",
+         f"{worst_loco} {loco[worst_loco]:.4f}", loco[worst_loco] <= 0.24),
+        ("shuffled faces: RI <= 0.005", f"{shuffle:.4f}", shuffle <= 0.005),
+    ]  # fmt: skip
+    if mid:
+        t = statistics.median(mid)
+        targets.append(
+            ("10-30k faces: median <= 0.15 s (CPU, this host's load)", f"{t:.3f} s", t <= 0.15)
+        )
+    print("\nTargets (issue 14, held out):")
+    for name, value, met in targets:
+        print(f"- {name}: {value} {'met' if met else 'missed'}")
 
 
 if __name__ == "__main__":
