@@ -29,6 +29,9 @@ def srgb_to_linear(c: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
+_LINEAR = srgb_to_linear(np.arange(256) / 255.0)  # sRGB byte -> linear
+
+
 def linear_to_srgb(c: np.ndarray) -> np.ndarray:
     c = np.clip(np.asarray(c, np.float64), 0.0, 1.0)
     return np.where(c <= 0.0031308, c * 12.92, 1.055 * c ** (1 / 2.4) - 0.055)
@@ -67,7 +70,7 @@ def point_colors(geom, gltf: bool, face_index: np.ndarray, bary: np.ndarray) -> 
 
 def _look(geom, gltf: bool):
     """What colours a geometry: ("vertex", (n, 3) linear), ("face", (m, 3) linear),
-    ("texture", uv (n, 2), image (h, w, 3) linear, factor), ("flat", factor) or None."""
+    ("texture", uv (n, 2), image (h, w, 3) sRGB uint8, factor), ("flat", factor) or None."""
     visual = geom.visual
     kind = getattr(visual, "kind", None)
     if kind == "vertex":
@@ -91,7 +94,9 @@ def _look(geom, gltf: bool):
             factor = srgb_to_linear(np.asarray(diffuse, np.float64)[:3] / 255.0)
     uv = getattr(visual, "uv", None)
     if image is not None and uv is not None and len(uv) == len(geom.vertices):
-        pixels = srgb_to_linear(np.asarray(image.convert("RGB"), np.float64) / 255.0)
+        # the sRGB bytes; made linear only where sampled (_LINEAR, a table of
+        # the 256 values: a 2048 x 2048 image in linear floats took 0.25 s)
+        pixels = np.asarray(image.convert("RGB"), np.uint8)
         return ("texture", np.asarray(uv, np.float64), pixels, factor)
     if pbr and np.allclose(factor, 1.0):
         return None  # a plain white glTF material: no colour of its own
@@ -111,7 +116,7 @@ def _colors_at(look, faces: np.ndarray, owner: np.ndarray, bary: np.ndarray) -> 
     h, w = pixels.shape[:2]
     x = np.floor((t[:, 0] % 1.0) * w).astype(np.int64).clip(0, w - 1)
     y = np.floor((1.0 - t[:, 1] % 1.0) * h).astype(np.int64).clip(0, h - 1)  # v points up
-    return pixels[y, x] * factor
+    return _LINEAR[pixels[y, x]] * factor
 
 
 def lab(srgb: np.ndarray) -> np.ndarray:
