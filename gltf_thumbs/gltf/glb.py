@@ -87,19 +87,26 @@ def glb_bytes(
     """
     thumbs = [t for t in geometry.thumbnails if budgets is None or t.budget in budgets]
     thumbs.sort(key=lambda t: t.budget)
-    args = (descriptor, geometry, source, thumbs, quantize, settings, colors)
+    shown = sorted({p for t in thumbs for p in t.parts_kept})
+    # a file of some LODs only (--split) keeps only the vertices they use
+    by_part = {g.part: g for g in geometry.parts}
+    by_part = {p: _used_only(by_part[p], [t.budget for t in thumbs]) for p in shown}
+    head = Blob()  # the parts descriptor, the same in every layout: encoded once
+    extras = None
+    if descriptor is not None:
+        extras = {EXTRAS_KEY: encode_parts(descriptor, head, source, settings)}
+    args = (head, extras, thumbs, by_part, quantize, colors)
     # materials in boxes (int8; int16 for a plate's box); with a plate also
     # every part int16 in one box; vertex colours in one box (int16) and,
     # quantized, in the boxes: the smallest file (the first of a tie)
     files = [_glb(*args, vertex_colours=False)]
-    if quantize:
+    if quantize and plated(list(by_part.values())):
         files.append(_glb(*args, vertex_colours=False, one_box=True))
-    shown = {p for t in thumbs for p in t.parts_kept}
     if all(_bytes_keep(part_colour(p, colors)) for p in shown):
         files.append(_glb(*args, vertex_colours=True, one_box=True))
         if quantize:
             files.append(_glb(*args, vertex_colours=True))
-    return min((f for f in files if f is not None), key=len)
+    return min(files, key=len)
 
 
 def _bytes_keep(colour) -> bool:
@@ -114,18 +121,15 @@ def _bytes_keep(colour) -> bool:
     return bool(np.abs(srgb(q) - srgb(colour)).max() * 255 <= 2)
 
 
-def _glb(descriptor, geometry, source, thumbs, quantize, settings, colors, vertex_colours,
-         one_box=False):  # fmt: skip
-    """``glb_bytes`` of ``thumbs`` with the colours as materials or as COLOR_0;
-    ``one_box``: every part in int16 in one box (None for materials without
-    a plate: then the boxes are all int8 already)."""
-    shown = sorted({p for t in thumbs for p in t.parts_kept})
-    # a file of some LODs only (--split) keeps only the vertices they use
-    by_part = {g.part: g for g in geometry.parts}
-    by_part = {p: _used_only(by_part[p], [t.budget for t in thumbs]) for p in shown}
-    if one_box and quantize and not vertex_colours and not plated(list(by_part.values())):
-        return None  # materials in one box: only the alternative to a plate's box
+def _glb(
+    head: Blob, extras, thumbs, by_part: dict, quantize, colors, vertex_colours, one_box=False
+):
+    """``glb_bytes`` of ``thumbs`` with the colours as materials or as COLOR_0,
+    ``one_box``: every part int16 in one box. ``head``: the buffer so far (the
+    parts descriptor's tables, ``extras`` its JSON, or nothing and None);
+    ``by_part``: part -> geometry of the parts shown."""
     blob = Blob()
+    blob.data, blob.views = bytearray(head.data), [dict(v) for v in head.views]
     gltf: dict = {
         "asset": {"version": "2.0", "generator": f"gltf-thumbs {__version__}"},
         "scenes": [],
@@ -136,9 +140,9 @@ def _glb(descriptor, geometry, source, thumbs, quantize, settings, colors, verte
         "bufferViews": blob.views,
         "buffers": [],
     }
-    if descriptor is not None:
-        gltf["extras"] = {EXTRAS_KEY: encode_parts(descriptor, blob, source, settings)}
-
+    if extras is not None:
+        gltf["extras"] = extras
+    shown = sorted(by_part)
     # one material per colour: parts past the palette's length share them
     colours = list(dict.fromkeys(part_colour(p, colors) for p in shown))
     gltf["materials"] = [_material(c) for c in colours]

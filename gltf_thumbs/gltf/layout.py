@@ -1,12 +1,12 @@
 """The baked glb's geometry: vertex accessors, one mesh per LOD and box, joined strips.
 
 Public: ``baked_geometry(gltf, blob, thumbs, parts, material_of, quantize,
-colours, one_box)`` fills ``gltf``'s nodes, meshes, accessors and the vertex and index
-bufferViews of ``blob`` and returns each LOD's node (glb.py writes the rest);
-``boxes``, ``plated``. Quantized, the parts are put in boxes none wider than the widest
-part (``boxes``), int8 positions in each box's 254 steps under a node's
-translation and uniform scale (so no vertex is coarser than the widest part's
-own step); a LOD is a node with one child node and mesh per box (one box: the
+colours, one_box)`` fills ``gltf``'s nodes, meshes, accessors and the
+vertex and index bufferViews of ``blob`` and returns each LOD's node (glb.py
+writes the rest); ``boxes``, ``plated``. Quantized, the parts are put in
+boxes none wider than the widest part (``boxes``), int8 positions in each
+box's 254 steps under a node's translation and uniform scale (so no vertex
+is coarser than the widest part's own step); a LOD is a node with one child node and mesh per box (one box: the
 LOD node itself). A mesh's primitives are one per material and vertex group,
 each its parts' strips joined by degenerate triangles (every piece at an even
 position: its winding kept); ``extras.parts`` lists ``[part, first, count]``.
@@ -14,9 +14,10 @@ A vertex group may span boxes (each vertex in its box's frame).
 With ``colours`` the parts' colours are COLOR_0 (one material, a primitive per
 vertex group and box). A box holding a plate (``thin``: a tray, a coin,
 whose thickness int8 gets wrong by a large share) is int16, the other boxes
-int8; ``one_box`` puts every part in int16 in one box instead. The vertices of all LODs are one interleaved
-bufferView per bit depth, an accessor set per vertex group (< 256 vertices:
-one byte an index); identical index data and meshes are stored once.
+int8; ``one_box`` puts every part in int16 in one box instead. The vertices
+of all LODs are one interleaved bufferView per bit depth, an accessor set
+per vertex group (< 256 vertices: one byte an index); identical index data
+and meshes are stored once.
 See docs/decisions/gltf.md.
 """
 
