@@ -32,7 +32,7 @@ from ..options import DESCRIPTOR_VERSION, EXTRAS_KEY
 from ..types import Geometry, PartGeometry, PartsDescriptor, Thumbnail
 from .codec import Blob, decode_parts, decode_thumbnail, encode_parts, encode_thumbnail
 from .container import COMPONENT_DTYPE, TYPE_WIDTH, Accessors, pack_glb, unpack_glb
-from .layout import baked_geometry, plated
+from .layout import baked_geometry, box_plan, plated
 
 __all__ = ["COMPONENT_DTYPE", "TYPE_WIDTH", "pack_glb", "glb_bytes", "read_glb", "write_glb"]
 
@@ -95,12 +95,13 @@ def glb_bytes(
     extras = None
     if descriptor is not None:
         extras = {EXTRAS_KEY: encode_parts(descriptor, head, source, settings)}
-    args = (head, extras, thumbs, by_part, quantize, colors)
+    plan = box_plan([by_part[p] for p in shown]) if quantize else None  # taken once
+    args = (head, extras, thumbs, by_part, quantize, colors, plan)
     # materials in boxes (int8; int16 for a plate's box); with a plate also
     # every part int16 in one box; vertex colours in one box (int16) and,
     # quantized, in the boxes: the smallest file (the first of a tie)
     files = [_glb(*args, vertex_colours=False)]
-    if quantize and plated(list(by_part.values())):
+    if quantize and plated(plan):
         files.append(_glb(*args, vertex_colours=False, one_box=True))
     if all(_bytes_keep(part_colour(p, colors)) for p in shown):
         files.append(_glb(*args, vertex_colours=True, one_box=True))
@@ -122,12 +123,13 @@ def _bytes_keep(colour) -> bool:
 
 
 def _glb(
-    head: Blob, extras, thumbs, by_part: dict, quantize, colors, vertex_colours, one_box=False
+    head: Blob, extras, thumbs, by_part: dict, quantize, colors, plan, vertex_colours, one_box=False
 ):
     """``glb_bytes`` of ``thumbs`` with the colours as materials or as COLOR_0,
     ``one_box``: every part int16 in one box. ``head``: the buffer so far (the
     parts descriptor's tables, ``extras`` its JSON, or nothing and None);
-    ``by_part``: part -> geometry of the parts shown."""
+    ``by_part``: part -> geometry of the parts shown; ``plan``: their
+    ``layout.box_plan`` (quantized)."""
     blob = Blob()
     blob.data, blob.views = bytearray(head.data), [dict(v) for v in head.views]
     gltf: dict = {
@@ -152,7 +154,9 @@ def _glb(
         gltf["materials"] = [{"pbrMetallicRoughness": {"metallicFactor": 0}}]
         per_vertex = {p: part_colour(p, colors) for p in shown}
         material_of = dict.fromkeys(shown, 0)
-    nodes = baked_geometry(gltf, blob, thumbs, by_part, material_of, quantize, per_vertex, one_box)
+    nodes = baked_geometry(
+        gltf, blob, thumbs, by_part, material_of, quantize, per_vertex, one_box, plan
+    )
     for t, node in zip(thumbs, nodes):
         gltf["scenes"].append(
             {"name": t.name, "nodes": [node], "extras": {EXTRAS_KEY: encode_thumbnail(t, blob)}}

@@ -1,9 +1,9 @@
 """The baked glb's geometry: vertex accessors, one mesh per LOD and box, joined strips.
 
 Public: ``baked_geometry(gltf, blob, thumbs, parts, material_of, quantize,
-colours, one_box)`` fills ``gltf``'s nodes, meshes, accessors and the
+colours, one_box, plan)`` fills ``gltf``'s nodes, meshes, accessors and the
 vertex and index bufferViews of ``blob`` and returns each LOD's node (glb.py
-writes the rest); ``boxes``, ``plated``. Quantized, the parts are put in
+writes the rest); ``box_plan``, ``plated``. Quantized, the parts are put in
 boxes none wider than the widest part (``boxes``), int8 positions in each
 box's 254 steps under a node's translation and uniform scale (so no vertex
 is coarser than the widest part's own step); a LOD is a node with one child node and mesh per box (one box: the
@@ -48,6 +48,7 @@ def baked_geometry(
     quantize: bool,
     colours=None,
     one_box: bool = False,
+    plan: list | None = None,
 ):
     """Append the vertex accessors and the nodes and meshes of every LOD of ``thumbs``;
     returns the LOD nodes. ``parts``: part -> PartGeometry (the vertices used only).
@@ -57,12 +58,13 @@ def baked_geometry(
     the parts' colours are their materials. Quantized positions are int8 in
     each box, int16 in a box holding a plate (``thin``); ``one_box``: int16
     in one box (as precise as the boxes' int8 or more; fewer nodes and
-    primitives: glb.py writes the layouts and keeps the smallest file)."""
+    primitives: glb.py writes the layouts and keeps the smallest file).
+    ``plan``: the parts' ``box_plan``, when the caller has it already."""
     budgets = [t.budget for t in thumbs]
     geoms = [parts[p] for p in sorted(parts)]
     if quantize and not one_box:  # int16 for a box holding a plate, int8 else
-        in_boxes = boxes(geoms)
-        bits = [16 if thin(box) else 8 for box in in_boxes]
+        plan = plan if plan is not None else box_plan(geoms)
+        in_boxes, bits = [box for box, _ in plan], [n for _, n in plan]
     else:
         in_boxes, bits = [geoms], [16]
     box_of = {g.part: b for b, box in enumerate(in_boxes) for g in box}
@@ -107,11 +109,16 @@ def boxes(parts: list[PartGeometry]) -> list[list[PartGeometry]]:
     return [sorted(box[2], key=lambda g: g.part) for box in out]
 
 
-def plated(parts: list[PartGeometry]) -> bool:
-    """Whether ``parts`` fall in several boxes, one holding a plate (``thin``):
-    then every part in int16 in one box is the other layout to try."""
-    in_boxes = boxes(parts)
-    return len(in_boxes) > 1 and any(thin(box) for box in in_boxes)
+def box_plan(parts: list[PartGeometry]) -> list[tuple[list[PartGeometry], int]]:
+    """``parts`` in ``boxes``, each with its bit depth: 16 for a box holding a
+    plate (``thin``), 8 for the others."""
+    return [(box, 16 if thin(box) else 8) for box in boxes(parts)]
+
+
+def plated(plan: list[tuple[list[PartGeometry], int]]) -> bool:
+    """Whether a ``box_plan`` has several boxes, one holding a plate: then
+    every part in int16 in one box is the other layout to try."""
+    return len(plan) > 1 and any(n == 16 for _, n in plan)
 
 
 def thin(box: list[PartGeometry]) -> bool:
