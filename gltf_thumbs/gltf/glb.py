@@ -7,10 +7,11 @@ Every LOD is a scene ``lod<budget>`` (increasing budget, the finest is the
 default) whose node holds the LOD's meshes: its parts as primitives, one per
 material colour, their triangle strips joined, part identity in the
 primitives' ``extras.parts`` (``layout``). Quantized (the default), positions
-are int8 in a few boxes of parts, each dequantized by its node's translation
-and uniform scale (``quantize``); a file that is smaller with the colours per
-vertex (COLOR_0, int16 positions in one box) is written that way. The parts descriptor sits in the root
-extras, each LOD's thumbnail descriptor in its scene's extras (``codec``).
+are int8 in a few boxes of parts (int16 in a box holding a plate), each
+dequantized by its node's translation and uniform scale (``quantize``); the
+colours are materials or per vertex (COLOR_0), the positions in those boxes
+or int16 in one box, whichever file is smaller. The parts descriptor sits in
+the root extras, each LOD's thumbnail descriptor in its scene's extras (``codec``).
 The JSON is a dict packed by ``container``.
 docs/descriptor.md is the contract; docs/decisions/gltf.md has the layout's
 measurements.
@@ -96,17 +97,17 @@ def glb_bytes(
     if descriptor is not None:
         extras = {EXTRAS_KEY: encode_parts(descriptor, head, source, settings)}
     plan = box_plan([by_part[p] for p in shown]) if quantize else None  # taken once
-    args = (head, extras, thumbs, by_part, quantize, colors, plan)
+    args = (head, extras, thumbs, by_part, quantize, colors)
     # materials in boxes (int8; int16 for a plate's box); with a plate also
     # every part int16 in one box; vertex colours in one box (int16) and,
     # quantized, in the boxes: the smallest file (the first of a tie)
-    files = [_glb(*args, vertex_colours=False)]
+    files = [_glb(*args, plan, vertex_colours=False)]
     if quantize and plated(plan):
-        files.append(_glb(*args, vertex_colours=False, one_box=True))
+        files.append(_glb(*args, None, vertex_colours=False))
     if all(_bytes_keep(part_colour(p, colors)) for p in shown):
-        files.append(_glb(*args, vertex_colours=True, one_box=True))
+        files.append(_glb(*args, None, vertex_colours=True))
         if quantize:
-            files.append(_glb(*args, vertex_colours=True))
+            files.append(_glb(*args, plan, vertex_colours=True))
     return min(files, key=len)
 
 
@@ -122,14 +123,12 @@ def _bytes_keep(colour) -> bool:
     return bool(np.abs(srgb(q) - srgb(colour)).max() * 255 <= 2)
 
 
-def _glb(
-    head: Blob, extras, thumbs, by_part: dict, quantize, colors, plan, vertex_colours, one_box=False
-):
-    """``glb_bytes`` of ``thumbs`` with the colours as materials or as COLOR_0,
-    ``one_box``: every part int16 in one box. ``head``: the buffer so far (the
-    parts descriptor's tables, ``extras`` its JSON, or nothing and None);
-    ``by_part``: part -> geometry of the parts shown; ``plan``: their
-    ``layout.box_plan`` (quantized)."""
+def _glb(head: Blob, extras, thumbs, by_part: dict, quantize, colors, plan, vertex_colours):
+    """``glb_bytes`` of ``thumbs`` with the colours as materials or as COLOR_0.
+    ``head``: the buffer so far (the parts descriptor's tables, ``extras`` its
+    JSON, or nothing and None); ``by_part``: part -> geometry of the parts
+    shown; ``plan``: their ``layout.box_plan``, or None for every part in one
+    box (int16 when quantized)."""
     blob = Blob()
     blob.data, blob.views = bytearray(head.data), [dict(v) for v in head.views]
     gltf: dict = {
@@ -154,9 +153,7 @@ def _glb(
         gltf["materials"] = [{"pbrMetallicRoughness": {"metallicFactor": 0}}]
         per_vertex = {p: part_colour(p, colors) for p in shown}
         material_of = dict.fromkeys(shown, 0)
-    nodes = baked_geometry(
-        gltf, blob, thumbs, by_part, material_of, quantize, per_vertex, one_box, plan
-    )
+    nodes = baked_geometry(gltf, blob, thumbs, by_part, material_of, quantize, per_vertex, plan)
     for t, node in zip(thumbs, nodes):
         gltf["scenes"].append(
             {"name": t.name, "nodes": [node], "extras": {EXTRAS_KEY: encode_thumbnail(t, blob)}}

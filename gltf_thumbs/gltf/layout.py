@@ -1,20 +1,21 @@
 """The baked glb's geometry: vertex accessors, one mesh per LOD and box, joined strips.
 
 Public: ``baked_geometry(gltf, blob, thumbs, parts, material_of, quantize,
-colours, one_box, plan)`` fills ``gltf``'s nodes, meshes, accessors and the
-vertex and index bufferViews of ``blob`` and returns each LOD's node (glb.py
-writes the rest); ``box_plan``, ``plated``. Quantized, the parts are put in
-boxes none wider than the widest part (``boxes``), int8 positions in each
-box's 254 steps under a node's translation and uniform scale (so no vertex
-is coarser than the widest part's own step); a LOD is a node with one child node and mesh per box (one box: the
-LOD node itself). A mesh's primitives are one per material and vertex group,
-each its parts' strips joined by degenerate triangles (every piece at an even
-position: its winding kept); ``extras.parts`` lists ``[part, first, count]``.
+colours, plan)`` fills ``gltf``'s nodes, meshes, accessors and the vertex
+and index bufferViews of ``blob`` and returns each LOD's node (glb.py writes
+the rest); ``box_plan``, ``plated``. Quantized, the parts are put in boxes
+none wider than the widest part (``boxes``), int8 positions in each box's
+254 steps under a node's translation and uniform scale (so no vertex is
+coarser than the widest part's own step); a LOD is a node with one child
+node and mesh per box (one box: the LOD node itself). A mesh's primitives
+are one per material and vertex group, each its parts' strips joined by
+degenerate triangles (every piece at an even position: its winding kept);
+``extras.parts`` lists ``[part, first, count]``.
 A vertex group may span boxes (each vertex in its box's frame).
 With ``colours`` the parts' colours are COLOR_0 (one material, a primitive per
 vertex group and box). A box holding a plate (``thin``: a tray, a coin,
 whose thickness int8 gets wrong by a large share) is int16, the other boxes
-int8; ``one_box`` puts every part in int16 in one box instead. The vertices
+int8; without a box plan every part is int16 in one box instead. The vertices
 of all LODs are one interleaved bufferView per bit depth, an accessor set
 per vertex group (< 256 vertices: one byte an index); identical index data
 and meshes are stored once.
@@ -47,7 +48,6 @@ def baked_geometry(
     material_of: dict,
     quantize: bool,
     colours=None,
-    one_box: bool = False,
     plan: list | None = None,
 ):
     """Append the vertex accessors and the nodes and meshes of every LOD of ``thumbs``;
@@ -55,15 +55,14 @@ def baked_geometry(
 
     ``colours``: part -> linear RGB, written as each vertex's COLOR_0: then every
     part has material 0 and the parts of a box can share a primitive; None:
-    the parts' colours are their materials. Quantized positions are int8 in
-    each box, int16 in a box holding a plate (``thin``); ``one_box``: int16
-    in one box (as precise as the boxes' int8 or more; fewer nodes and
-    primitives: glb.py writes the layouts and keeps the smallest file).
-    ``plan``: the parts' ``box_plan``, when the caller has it already."""
+    the parts' colours are their materials. Quantized, ``plan`` (the parts'
+    ``box_plan``) puts positions in int8 in each box, int16 in a box holding
+    a plate (``thin``); ``plan`` None puts them in int16 in one box (as
+    precise as the boxes' int8 or more; fewer nodes and primitives: glb.py
+    writes the layouts and keeps the smallest file)."""
     budgets = [t.budget for t in thumbs]
     geoms = [parts[p] for p in sorted(parts)]
-    if quantize and not one_box:  # int16 for a box holding a plate, int8 else
-        plan = plan if plan is not None else box_plan(geoms)
+    if quantize and plan is not None:  # int16 for a box holding a plate, int8 else
         in_boxes, bits = [box for box, _ in plan], [n for _, n in plan]
     else:
         in_boxes, bits = [geoms], [16]

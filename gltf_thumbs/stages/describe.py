@@ -145,11 +145,12 @@ def best_axis(
 
     Each of the three principal axes (cyclic column orders, so the frame stays
     right-handed), and the tube frame when given, slices the part into
-    ``options.axis_slices`` slabs; the score (``axis_score="all"``) is every sample's mean distance to its slice's
-    ellipse, approximated by ``|sqrt((dy/RW)^2 + (dz/RH)^2) - 1| * sqrt(RW *
-    RH)``; ``"outline"`` (opt-in) is the mean distance of the slices' outlines
-    to their ellipses (``_outline_distance``): a d-cylinder is solid, so a
-    hollow part's inner wall (a mug's, sliced along its axis) is no error
+    ``options.axis_slices`` slabs; the score (``axis_score="all"``) is every
+    sample's mean distance to its slice's ellipse, approximated by
+    ``|sqrt((dy/RW)^2 + (dz/RH)^2) - 1| * sqrt(RW * RH)``; ``"outline"``
+    (opt-in) is the mean distance of the slices' outlines to their ellipses
+    (``_outline_distance``): a d-cylinder is solid, so a hollow part's inner
+    wall (a mug's, sliced along its axis) is no error
     there, while "all" lets it turn a mug into a sideways barrel. The first principal
     axis is kept unless another scores below ``options.axis_gain`` times its
     score: a squat part (a cup, a head) is sliced across its axis of symmetry
